@@ -1,0 +1,79 @@
+"""Exception classes of the ``controllers`` package.
+
+Every error names the offending parameter, what was expected and what was
+received, in the style of python-control's argument checks.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+
+__all__ = ["ControllerError", "TuningError", "SolverError", "check_int", "check_real", "check_bool"]
+
+
+class ControllerError(Exception):
+    """Base class of every error raised by :mod:`controllers`."""
+
+
+class TuningError(ControllerError, ValueError):
+    """An invalid controller tuning (out of range, non-finite, wrong type, unknown name)."""
+
+
+class SolverError(ControllerError, RuntimeError):
+    """A QP or offline computation (e.g. the MCAS) that could not be completed."""
+
+
+def check_int(name: str, value, *, lo: int | None = None, hi: int | None = None, what: str = "") -> int:
+    """Return ``value`` as an int or raise :class:`TuningError` naming ``name``.
+
+    Booleans and non-integral floats are refused.
+    """
+    rng = _range_text(lo, hi, integer=True) + (f" ({what})" if what else "")
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise TuningError(f"{name}: expected an integer {rng}, got {value!r} ({type(value).__name__})")
+    value = int(value)
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise TuningError(f"{name}: expected an integer {rng}, got {value}")
+    return value
+
+
+def check_real(name: str, value, *, lo: float | None = None, hi: float | None = None,
+               lo_open: bool = False, unit: str = "") -> float:
+    """Return ``value`` as a finite float or raise :class:`TuningError` naming ``name``.
+
+    ``lo_open`` makes the lower bound strict (``value > lo``).
+    """
+    u = f" {unit}" if unit else ""
+    rng = _range_text(lo, hi, lo_open=lo_open) + u
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TuningError(f"{name}: expected a finite real number {rng}, got {value!r} ({type(value).__name__})")
+    value = float(value)
+    if not math.isfinite(value):
+        raise TuningError(f"{name}: expected a finite real number {rng}, got {value}")
+    if lo is not None and (value < lo or (lo_open and value <= lo)):
+        raise TuningError(f"{name}: expected a real number {rng}, got {value:g}")
+    if hi is not None and value > hi:
+        raise TuningError(f"{name}: expected a real number {rng}, got {value:g}")
+    return value
+
+
+def check_bool(name: str, value) -> bool:
+    """Return ``value`` as a bool or raise :class:`TuningError` naming ``name``."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+        return value.lower() in ("true", "1", "yes")
+    raise TuningError(f"{name}: expected true or false, got {value!r} ({type(value).__name__})")
+
+
+def _range_text(lo, hi, *, integer: bool = False, lo_open: bool = False) -> str:
+    if lo is not None and hi is not None:
+        return f"in [{lo}, {hi}]"
+    if lo is not None:
+        return f"> {lo}" if lo_open else f">= {lo}"
+    if hi is not None:
+        return f"<= {hi}"
+    return ""

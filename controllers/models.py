@@ -1,0 +1,77 @@
+"""The paper's black-box design model and its discretisation.
+
+References
+----------
+Huynh, Verlinden, Vande Wouwer (2017), "Comparative Application of Model
+Predictive Control Strategies to a Wheeled Mobile Robot", J. Intell. Robot.
+Syst., section 3.2, Eq. (5).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+#: Identified gain from voltage to wheel speed [rad/s/V]; Eq. (5).
+K_PAPER = 1.715
+#: Identified mechanical time constant [s]; Eq. (5).
+TAU_PAPER = 0.09
+#: Controller sample time [s]; paper section 5.2 (100 Hz).
+TS_PAPER = 0.01
+
+
+def black_box_tf(K: float = K_PAPER, tau: float = TAU_PAPER) -> ct.TransferFunction:
+    """Continuous wheel-angle model G(s) = K / (s (tau s + 1)) [rad/V]; Eq. (5)."""
+    return ct.tf([K], [tau, 1.0, 0.0])
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """A SISO discrete-time model y = b(z^-1)/a(z^-1) u with a state-space form.
+
+    Attributes
+    ----------
+    a : ndarray
+        Denominator coefficients [1, a1, ..., an] in powers of z^-1.
+    b : ndarray
+        Numerator coefficients [0, b1, ..., bm] in powers of z^-1 (b0 = 0: strictly proper).
+    A, B, C : ndarray
+        A state-space realisation x+ = A x + B u, y = C x (Eqs. 25-26).
+    ts : float
+        Sample time [s].
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    ts: float
+
+    @property
+    def tf(self) -> ct.TransferFunction:
+        """The model as a python-control discrete transfer function."""
+        n = max(len(self.a), len(self.b))
+        return ct.tf(np.pad(self.b, (0, n - len(self.b))), np.pad(self.a, (0, n - len(self.a))), self.ts)
+
+
+def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER) -> DiscreteModel:
+    """Zero-order-hold discretisation of ``G`` (default: the paper's Eq. 5).
+
+    The CARIMA polynomials of Eq. (11) follow from this c2d; they are never typed in.
+    """
+    if G is None:
+        G = black_box_tf()
+    Gd = ct.c2d(G, ts, method="zoh")
+    num = np.atleast_1d(np.squeeze(Gd.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(Gd.den[0][0])).astype(float)
+    # Normalise so that a0 = 1, and express both in powers of z^-1 with equal length.
+    num, den = num / den[0], den / den[0]
+    n = len(den)
+    b = np.concatenate([np.zeros(n - len(num)), num])
+    if abs(b[0]) > 1e-14:
+        raise ValueError(f"G: expected a strictly proper model, got b0 = {b[0]:g}")
+    b[0] = 0.0
+    ss = ct.ss(ct.c2d(ct.ss(G), ts, method="zoh"))
+    return DiscreteModel(a=den, b=b, A=np.asarray(ss.A), B=np.asarray(ss.B), C=np.asarray(ss.C), ts=float(ts))
