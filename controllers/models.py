@@ -73,5 +73,27 @@ def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER) -> Di
     if abs(b[0]) > 1e-14:
         raise ValueError(f"G: expected a strictly proper model, got b0 = {b[0]:g}")
     b[0] = 0.0
-    ss = ct.ss(ct.c2d(ct.ss(G), ts, method="zoh"))
+    A, B, C = _observability_realisation(G)
+    ss = ct.c2d(ct.ss(A, B, C, 0.0), ts, method="zoh")
     return DiscreteModel(a=den, b=b, A=np.asarray(ss.A), B=np.asarray(ss.B), C=np.asarray(ss.C), ts=float(ts))
+
+
+def _observability_realisation(G: ct.TransferFunction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A continuous realisation of ``G`` in observability coordinates z = [y, y', ..., y^(n-1)].
+
+    ``ct.ss(G)`` returns a controllable canonical form whose states have no
+    physical meaning (for Eq. 5: C = [0, 19.06]). The similarity transform
+    z = O x with the observability matrix O = [C; C A; ...] gives, for a
+    relative degree >= n - 1 such as Eq. (5), the states [theta, omega]
+    (wheel angle [rad], wheel speed [rad/s]) and C = [1, 0]: rest at an angle
+    y0 is simply z = [y0, 0], and the LQ weights and the MCAS are expressed in
+    well-scaled physical units. The input/output behaviour is unchanged.
+    """
+    sys = ct.ss(G)
+    A, B, C = np.asarray(sys.A, float), np.asarray(sys.B, float), np.asarray(sys.C, float)
+    n = A.shape[0]
+    O = np.vstack([C @ np.linalg.matrix_power(A, i) for i in range(n)])
+    if np.linalg.matrix_rank(O) < n:
+        raise ValueError("G: expected a minimal (observable) realisation")
+    Oi = np.linalg.inv(O)
+    return O @ A @ Oi, O @ B, C @ Oi

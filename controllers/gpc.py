@@ -1,0 +1,345 @@
+"""Generalised predictive control (GPC) of the paper, unconstrained and constrained (Eqs. 8-24).
+
+References
+----------
+Huynh, Verlinden, Vande Wouwer (2017), "Comparative Application of Model
+Predictive Control Strategies to a Wheeled Mobile Robot", J. Intell. Robot.
+Syst., section 5, Eqs. (8)-(24). Notation of J. A. Rossiter, "Model-Based
+Predictive Control: A Practical Approach", CRC Press, 2003 (the paper's [7]).
+Clarke, Mohtadi, Tuffs (1987), "Generalized predictive control - Part I",
+Automatica 23(2).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg import solve_triangular, toeplitz
+
+from .base import Controller
+from .errors import TuningError, check_bool, check_int, check_real
+from .models import DiscreteModel, discretise
+from .qp import SOLVERS, DenseQP
+
+__all__ = ["GPC", "GPC_DEFAULTS", "carima", "prediction_matrices", "preview_map"]
+
+#: Paper defaults (section 5.2) and the 12 V supply.
+GPC_DEFAULTS = {"ny": 28, "nu": 1, "na": 18, "lam": 1.0, "constrained": False, "umax": 12.0,
+                "dumax": None, "solver": "daqp"}
+
+
+def carima(model: DiscreteModel) -> tuple[np.ndarray, np.ndarray]:
+    r"""CARIMA polynomials of Eqs. (8)-(11) from the discretised model.
+
+    :math:`A(z^{-1}) = a(z^{-1}) \Delta`, :math:`\Delta = 1 - z^{-1}` (Eq. 10);
+    the coefficients follow from the ZOH discretisation of Eq. (5) (Eq. 11 is
+    its closed form for that G and is never typed in here).
+
+    Returns
+    -------
+    A : ndarray
+        ``[1, A_1, ..., A_n]``.
+    b : ndarray
+        ``[b_1, ..., b_m]`` (the leading b_0 = 0 of a strictly proper model dropped).
+    """
+    a = np.trim_zeros(np.asarray(model.a, dtype=float), "b")
+    A = np.convolve(a, [1.0, -1.0])                                        # Eq. (10): A = a Delta
+    b = np.trim_zeros(np.asarray(model.b, dtype=float)[1:], "b")
+    return A, b
+
+
+def prediction_matrices(A: np.ndarray, b: np.ndarray, ny: int, nu: int):
+    r"""GPC prediction matrices H, P, Q of Eqs. (12)-(17).
+
+    .. math::
+        \underrightarrow{y}_{k+1} = H \underrightarrow{\Delta u}_k
+        + P \underleftarrow{\Delta u}_{k-1} + Q \underleftarrow{y}_k \qquad \text{(Eq. 12)}
+
+    with :math:`\underleftarrow{y}_k = [y_k, y_{k-1}, \ldots, y_{k-n+1}]`
+    (n = deg A) and :math:`\underleftarrow{\Delta u}_{k-1} = [\Delta u_{k-1},
+    \ldots, \Delta u_{k-m+1}]` (m = deg b).
+
+    Parameters
+    ----------
+    A : array_like
+        ``[1, A_1, ..., A_n]`` (from :func:`carima`).
+    b : array_like
+        ``[b_1, ..., b_m]``.
+    ny, nu : int
+        Prediction and control horizons, ``1 <= nu <= ny``.
+
+    Returns
+    -------
+    H : ndarray, shape (ny, nu)
+    P : ndarray, shape (ny, m - 1)
+    Q : ndarray, shape (ny, n)
+    """
+    A = np.asarray(A, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n, m = len(A) - 1, len(b)
+    colA = np.zeros(ny)
+    colA[: min(ny, n + 1)] = A[: min(ny, n + 1)]
+    CA = toeplitz(colA, np.zeros(ny))                                      # Eq. (14)
+    colb = np.zeros(ny)
+    colb[: min(ny, m)] = b[: min(ny, m)]
+    Cb = toeplitz(colb, np.zeros(ny))                                      # Eq. (15)
+    HA = np.zeros((ny, n))                                                 # Eq. (16): HA[i, j] = A_{i+j+1}
+    for i in range(ny):
+        for j in range(n):
+            if i + j + 1 <= n:
+                HA[i, j] = A[i + j + 1]
+    Hb = np.zeros((ny, max(m - 1, 0)))                                     # Eq. (17): Hb[i, j] = b_{i+j+2}
+    for i in range(ny):
+        for j in range(m - 1):
+            if i + j + 1 < m:
+                Hb[i, j] = b[i + j + 1]
+    H = solve_triangular(CA, Cb[:, :nu], lower=True, unit_diagonal=True)  # H = CA^-1 Cb
+    P = solve_triangular(CA, Hb, lower=True, unit_diagonal=True)          # P = CA^-1 Hb
+    Q = -solve_triangular(CA, HA, lower=True, unit_diagonal=True)         # Q = -CA^-1 HA
+    return H, P, Q
+
+
+def preview_map(ny: int, na: int) -> np.ndarray:
+    r"""Matrix E mapping the preview ``[r_k, ..., r_{k+n_a}]`` to ``[r_{k+1}, ..., r_{k+n_y}]``.
+
+    Beyond n_a samples the reference stays at its last known value
+    :math:`r_{k+n_a}` (paper, Eq. 38); with n_a = 0 every future reference is
+    r_k (no anticipation).
+    """
+    E = np.zeros((ny, na + 1))
+    for i in range(ny):                        # row i is r_{k+1+i}
+        E[i, min(i + 1, na)] = 1.0
+    return E
+
+
+class GPC(Controller):
+    r"""GPC law of Eqs. (18)-(21), optionally constrained by the QP of Eqs. (22)-(24).
+
+    Cost (Eq. 19): :math:`J = \sum_{i=1}^{n_y} (r_{k+i} - y_{k+i})^2
+    + \lambda \sum_{i=1}^{n_u} \Delta u_{k+i-1}^2`, minimised over
+    :math:`\underrightarrow{\Delta u}_k = [\Delta u_k, \ldots, \Delta u_{k+n_u-1}]`.
+
+    Unconstrained (Eq. 20): :math:`\Delta u_k = P_{rlong} \underrightarrow{r}_{k+1}
+    - D_k \underleftarrow{\Delta u}_{k-1} - N_k \underleftarrow{y}_k` with
+    :math:`P_{rlong} = E_1^T (H^T H + \lambda I)^{-1} H^T`. The applied input is
+    saturated to +-umax (and the rate to +-dumax if given): "saturation only".
+
+    Constrained (Eqs. 22-24): minimise :math:`x^T S x - x^T a` subject to
+    :math:`|u_{k+i}| \le u_{max}` for i < n_u (and optionally
+    :math:`|\Delta u_{k+i}| \le \Delta u_{max}`). With n_u = 1 the QP has one
+    variable and a box constraint: its exact solution is the unconstrained
+    minimiser clipped to the box. For n_u > 1 it is solved in the variables
+    :math:`v_i = u_{k+i} - u_{k-1}` (input bounds become simple bounds) by a
+    warm-started dense QP built once (:class:`controllers.qp.DenseQP`).
+
+    Fallback: if the QP solver does not report an optimal solution, the
+    unconstrained law saturated to the bounds is applied and ``fallbacks`` is
+    incremented. The output is always finite and within +-umax.
+
+    Parameters
+    ----------
+    model : DiscreteModel, optional
+        Design model (default: the paper's Eq. 5 discretised at 0.01 s).
+    ny : int
+        Prediction horizon n_y >= 1 [samples].
+    nu : int
+        Control horizon 1 <= n_u <= n_y [samples].
+    na : int
+        Feedforward horizon n_a >= 0 [samples]: the reference is known n_a
+        samples ahead; ``preview = na + 1``. Preview beyond n_y has no effect.
+    lam : float
+        Input-increment weight lambda >= 0.
+    constrained : bool
+        Solve the QP of Eqs. (22)-(24) (True) or apply the saturated
+        unconstrained law (False, default as in the paper's Table 4).
+    umax : float
+        Input bound [V] (> 0).
+    dumax : float or None
+        Optional input-rate bound [V/sample] (> 0).
+    solver : {"daqp", "osqp"}
+        QP back-end for n_u > 1.
+    """
+
+    def __init__(self, model: DiscreteModel | None = None, ny: int = 28, nu: int = 1, na: int = 18,
+                 lam: float = 1.0, constrained: bool = False, umax: float = 12.0,
+                 dumax: float | None = None, solver: str = "daqp"):
+        self.model = model if model is not None else discretise()
+        self.ts = float(self.model.ts)
+        self.ny = check_int("ny", ny, lo=1)
+        self.nu = check_int("nu", nu, lo=1, hi=self.ny, what="1 <= nu <= ny")
+        self.na = check_int("na", na, lo=0)
+        self.lam = check_real("lam", lam, lo=0.0)
+        self.constrained = check_bool("constrained", constrained)
+        self.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
+        self.dumax = None if dumax is None else check_real("dumax", dumax, lo=0.0, lo_open=True, unit="V/sample")
+        if solver not in SOLVERS:
+            raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+        self.solver = solver
+        self.preview = self.na + 1
+        self.fallbacks = 0
+        self.max_violation = 0.0  # largest |u| - umax of a raw QP solution (diagnostic)
+
+        self.A, self.b = carima(self.model)
+        self.H, self.P, self.Q = prediction_matrices(self.A, self.b, self.ny, self.nu)
+        self.E = preview_map(self.ny, self.na)
+        self.S = self.H.T @ self.H + self.lam * np.eye(self.nu)           # Eq. (22): S
+        self.K = np.linalg.solve(self.S, self.H.T)                         # (H'H + lam I)^-1 H'
+        Pr = self.K[0]                                                      # Eq. (21): E1' ...
+        self.Pr = Pr @ self.E                                               # Eq. (20): P_rlong (on the preview)
+        self.Dk = Pr @ self.P                                               # Eq. (20): D_k
+        self.Nk = Pr @ self.Q                                               # Eq. (20): N_k
+        self.n_y_past = self.Q.shape[1]
+        self.n_du_past = self.P.shape[1]
+        # Hot-path copies as plain Python floats.
+        self._dk = tuple(float(v) for v in self.Dk)
+        self._nk = tuple(float(v) for v in self.Nk)
+        self._um = self.umax
+        self._dm = self.dumax if self.dumax is not None else math.inf
+
+        self._qp = None
+        if self.constrained and self.nu > 1:
+            # Variables v = T dU (cumulative sums, v_i = u_{k+i} - u_{k-1}); dU = D v.
+            D = np.eye(self.nu) - np.eye(self.nu, k=-1)
+            Hv = D.T @ self.S @ D
+            Hv = 0.5 * (Hv + Hv.T)
+            # f_v = D' f, f = -H' e, e = E r - P du_past - Q y_past  (Eq. 22: a = 2 H' e)
+            self._G = -D.T @ self.H.T @ np.hstack([self.E, -self.P, -self.Q])
+            Arows = D if self.dumax is not None else np.zeros((0, self.nu))
+            self._qp = DenseQP(Hv, Arows, simple_bounds=True, solver=solver)
+            m = self.nu + Arows.shape[0]
+            self._lo = np.empty(m)
+            self._up = np.empty(m)
+            if self.dumax is not None:
+                self._lo[self.nu:] = -self.dumax
+                self._up[self.nu:] = self.dumax
+            self._sv = np.zeros(self.preview + self.n_du_past + self.n_y_past)
+            self._f = np.empty(self.nu)
+        self.reset()
+
+    @property
+    def params(self) -> dict:
+        return {"ny": self.ny, "nu": self.nu, "na": self.na, "lam": self.lam, "constrained": self.constrained,
+                "umax": self.umax, "dumax": self.dumax, "solver": self.solver, "ts": self.ts}
+
+    def reset(self, y0: float = 0.0, u0: float = 0.0) -> None:
+        """Rest at output ``y0`` [rad] with input ``u0`` [V]: past outputs y0, past increments 0."""
+        self._yp = [float(y0)] * self.n_y_past        # [y_{k-1}, y_{k-2}, ...] before the next step
+        self._dup = [0.0] * self.n_du_past             # [du_{k-1}, ..., du_{k-m+1}]
+        self._u = float(u0)
+        self.fallbacks = 0
+        self.max_violation = 0.0
+
+    # ------------------------------------------------------------------ hot path
+    def _du_unconstrained(self, y: float, r_preview) -> float:
+        """Eq. (20) with the new y_k pushed into the past outputs (buffers updated)."""
+        yp = self._yp
+        yp.insert(0, y)
+        yp.pop()
+        du = float(self.Pr.dot(r_preview))
+        for c, v in zip(self._nk, yp):
+            du -= c * v
+        for c, v in zip(self._dk, self._dup):
+            du -= c * v
+        return du
+
+    def step(self, y: float, r_preview) -> float:
+        y = float(y)
+        du = self._du_unconstrained(y, r_preview)
+        u_prev = self._u
+        um, dm = self._um, self._dm
+        if self._qp is None:
+            # n_u = 1 constrained (exact: clip of a 1-D box QP), or saturation only.
+            lo = -um - u_prev
+            hi = um - u_prev
+            if dm < math.inf:
+                lo = max(lo, -dm)
+                hi = min(hi, dm)
+            if du > hi:
+                du = hi
+            elif du < lo:
+                du = lo
+            u = u_prev + du
+        else:
+            u = self._step_qp(du, u_prev, r_preview)
+        if u > um:
+            u = um
+        elif u < -um:
+            u = -um
+        if not math.isfinite(u):
+            raise ValueError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
+        du = u - u_prev
+        if self._dup:
+            self._dup.insert(0, du)
+            self._dup.pop()
+        self._u = u
+        return u
+
+    def _step_qp(self, du_unc: float, u_prev: float, r_preview) -> float:
+        sv = self._sv
+        na1 = self.preview
+        sv[:na1] = r_preview
+        sv[na1:na1 + self.n_du_past] = self._dup
+        sv[na1 + self.n_du_past:] = self._yp
+        np.dot(self._G, sv, out=self._f)
+        nu = self.nu
+        self._lo[:nu] = -self._um - u_prev
+        self._up[:nu] = self._um - u_prev
+        v, ok = self._qp.solve(self._f, self._lo, self._up)
+        if ok:
+            u = u_prev + float(v[0])
+            viol = abs(u) - self._um
+            if viol > self.max_violation:
+                self.max_violation = viol
+            return u
+        # Fallback: the unconstrained law, saturated in rate and amplitude.
+        self.fallbacks += 1
+        du = min(max(du_unc, -self._dm), self._dm)
+        return u_prev + du
+
+    # ------------------------------------------------------------------ analysis
+    def open_loop_prediction(self, y: float, r_preview) -> dict:
+        """The prediction the law makes at this sample, without changing the controller's state.
+
+        Call it with the same arguments just before :meth:`step` at the sample
+        of interest (the paper's Fig. 10 compares it with the closed loop).
+
+        Returns
+        -------
+        dict
+            ``i`` (1..n_y samples ahead), ``y`` (predicted y_{k+i|k}, Eq. 12),
+            ``r`` (the future reference used), ``du`` (optimal increments over
+            n_u, QP solution if constrained), ``u`` (future inputs u_{k+i-1},
+            held constant beyond n_u).
+        """
+        y = float(y)
+        r_preview = np.asarray(r_preview, dtype=float)
+        ypast = np.array([y] + self._yp[:-1]) if self.n_y_past else np.zeros(0)
+        dupast = np.array(self._dup)
+        r = self.E @ r_preview
+        e = r - self.P @ dupast - self.Q @ ypast
+        dU = self.K @ e
+        if self.constrained:
+            if self.nu == 1:
+                lo, hi = -self.umax - self._u, self.umax - self._u
+                if self.dumax is not None:
+                    lo, hi = max(lo, -self.dumax), min(hi, self.dumax)
+                dU = np.clip(dU, lo, hi)
+            else:
+                saved = list(self._yp), list(self._dup)
+                self._yp[:] = ypast.tolist()
+                sv = np.concatenate([r_preview, dupast, ypast])
+                f = self._G @ sv
+                lo = np.array(self._lo)
+                up = np.array(self._up)
+                lo[: self.nu] = -self.umax - self._u
+                up[: self.nu] = self.umax - self._u
+                v, ok = self._qp.solve(f, lo, up)
+                self._yp[:], self._dup[:] = saved
+                if ok:
+                    dU = np.diff(np.concatenate([[0.0], v]))
+        dfull = np.zeros(self.ny)
+        dfull[: self.nu] = dU
+        Hfull, _, _ = prediction_matrices(self.A, self.b, self.ny, self.ny)
+        ypred = Hfull @ dfull + self.P @ dupast + self.Q @ ypast
+        u = self._u + np.cumsum(dfull)
+        return {"i": np.arange(1, self.ny + 1), "y": ypred, "r": r, "du": dU, "u": u}

@@ -1,0 +1,215 @@
+"""The closed loop: controllers at a fixed control period driving a plant with zero-order hold.
+
+Per control sample k (t_k = k Ts):
+
+1. the plant is sampled (odometer output y_k, true wheel angle, speed, current, pose);
+2. each wheel's controller maps (y_k, [r_k, ..., r_{k+n_a}]) to u_k, the reference
+   beyond the end of the set point being held at its last value (Eq. 38);
+3. the signed friction feedforward is added (paper section 3.2: +-0.66 V by the
+   direction of rotation; at rest, by the sign of the controller's voltage, ramped
+   over the smallest voltages, see :func:`_feedforward`) and the
+   terminal voltage is limited to +-u_max;
+4. the plant integrates Ts / timestep physics steps with that voltage held.
+
+References
+----------
+Huynh, Verlinden, Vande Wouwer (2017), sections 2 (Fig. 2), 3.2, 4-6.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ConfigError, InputError
+from .plants import Plant, Sample
+
+__all__ = ["Trace", "run_closed_loop", "control_substeps"]
+
+#: Speed [rad/s] below which the wheel counts as at rest for the feedforward's sign: one
+#: odometer count (1.64 mrad of wheel) per 10 ms sample, the slowest motion whose direction
+#: the odometers can show at 100 Hz. Below it the sign follows the controller's voltage
+#: (paper section 3.2: the robot moves as soon as a voltage is applied from rest).
+REST_SPEED = 0.164
+#: Below this controller voltage [V], at rest, the feedforward is ramped linearly
+#: (ff * u / FF_RAMP_V) instead of switching sign: a pure sign(u) chatters +-0.66 V
+#: every sample when the output sits one count from the set point.
+FF_RAMP_V = 0.05
+
+
+@dataclass
+class Trace:
+    """Result of one closed-loop run; every array has one row per control sample.
+
+    Attributes
+    ----------
+    t : (N,) time [s]
+    ref : (N, 2) wheel-angle set point r_k [rad] (left, right)
+    y : (N, 2) measured output (odometer wheel-angle estimate) [rad]
+    counts : (N, 2) odometer counts (int64)
+    theta : (N, 2) true wheel angle (motor side) [rad]
+    u : (N, 2) controller output [V]
+    voltage : (N, 2) terminal voltage applied over [t_k, t_k+1) (u + feedforward, limited) [V]
+    current : (N, 2) armature current [A] (nan on the linear plant)
+    omega : (N, 2) wheel speed [rad/s]
+    energy : (N, 2) cumulative electrical energy, integral of U i dt [J] (nan on the linear plant)
+    pose : (N, 3) frame x [m], y [m], yaw [rad]
+    step_us : (N,) wall time of the two controller steps at each sample [us]
+    fallbacks : (2,) QP fallbacks applied per wheel
+    """
+
+    t: np.ndarray
+    ref: np.ndarray
+    y: np.ndarray
+    counts: np.ndarray
+    theta: np.ndarray
+    u: np.ndarray
+    voltage: np.ndarray
+    current: np.ndarray
+    omega: np.ndarray
+    energy: np.ndarray
+    pose: np.ndarray
+    step_us: np.ndarray
+    fallbacks: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def ts(self) -> float:
+        return float(self.t[1] - self.t[0]) if len(self.t) > 1 else float("nan")
+
+    def as_columns(self) -> dict[str, np.ndarray]:
+        """Flat named columns (``y_left``, ``y_right``, ...) for CSV / table output."""
+        cols = {"t": self.t}
+        for name in ("ref", "y", "counts", "theta", "u", "voltage", "current", "omega", "energy"):
+            arr = getattr(self, name)
+            cols[f"{name}_left"] = arr[:, 0]
+            cols[f"{name}_right"] = arr[:, 1]
+        for j, name in enumerate(("x", "y", "yaw")):
+            cols[f"pose_{name}"] = self.pose[:, j]
+        return cols
+
+
+def _feedforward(ff: float, w: float, u: float) -> float:
+    """Signed friction feedforward [V]: by the direction of rotation, or at rest by the controller's voltage."""
+    if w > REST_SPEED:
+        return ff
+    if w < -REST_SPEED:
+        return -ff
+    if u >= FF_RAMP_V:
+        return ff
+    if u <= -FF_RAMP_V:
+        return -ff
+    return ff * u / FF_RAMP_V
+
+
+def control_substeps(control_period: float, timestep: float) -> int:
+    """Number of physics steps per control period; refuse periods that are not whole multiples."""
+    if not (isinstance(control_period, (int, float)) and math.isfinite(control_period) and control_period > 0):
+        raise ConfigError(f"control period: expected a finite time > 0 s, got {control_period!r}")
+    n = round(control_period / timestep)
+    if n < 1 or abs(n * timestep - control_period) > 1e-9 * max(1.0, control_period):
+        raise ConfigError(f"control period {control_period!r} s is not a whole multiple of the physics "
+                          f"timestep {timestep!r} s (ratio {control_period / timestep:.6g}); "
+                          f"choose a period that is k * timestep for an integer k >= 1")
+    return int(n)
+
+
+def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = 0.01,
+                    friction_ff: float | None = None, reset: bool = True) -> Trace:
+    """Run ``controllers`` (one per wheel) against ``plant`` over the ``reference`` samples.
+
+    Parameters
+    ----------
+    plant : Plant
+        :class:`~wmr_sim.plants.MujocoPlant` or :class:`~wmr_sim.plants.LinearPlant`.
+    controllers : sequence of two controllers
+        Objects with ``reset()``, ``step(y, r_preview) -> float``, ``preview`` (int >= 1)
+        and optionally ``ts`` (checked against ``control_period``) and ``fallbacks``.
+    reference : array_like, shape (N, 2) or (N,)
+        Wheel-angle set points [rad] at t_k = k * control_period; a 1-D array is used for both wheels.
+    control_period : float
+        Ts [s]; must be a whole multiple of ``plant.timestep``.
+    friction_ff : float, optional
+        Magnitude of the signed friction feedforward [V]; default ``plant.default_friction_ff``
+        (0.66 V on MuJoCo, 0 on the linear plant).
+    reset : bool
+        Reset the plant and the controllers first (default True).
+
+    Returns
+    -------
+    Trace
+    """
+    nsub = control_substeps(control_period, plant.timestep)
+    ref = np.asarray(reference, dtype=float)
+    if ref.ndim == 1:
+        ref = np.column_stack([ref, ref])
+    if ref.ndim != 2 or ref.shape[1] != 2 or ref.shape[0] < 1:
+        raise ConfigError(f"reference: expected shape (N, 2) or (N,) with N >= 1, got {np.shape(reference)}")
+    if not np.all(np.isfinite(ref)):
+        bad = np.argwhere(~np.isfinite(ref))[0]
+        raise ConfigError(f"reference: expected finite set points, got {ref[tuple(bad)]} at sample {bad[0]}")
+    if len(controllers) != 2:
+        raise ConfigError(f"controllers: expected one per wheel (2), got {len(controllers)}")
+    for c in controllers:
+        ts = getattr(c, "ts", control_period)
+        if abs(ts - control_period) > 1e-12:
+            raise ConfigError(f"controller sample time {ts} s differs from the control period {control_period} s")
+    ff = plant.default_friction_ff if friction_ff is None else float(friction_ff)
+    if not (math.isfinite(ff) and ff >= 0):
+        raise ConfigError(f"friction_ff: expected a finite voltage >= 0 V, got {friction_ff!r}")
+    umax = float(plant.u_max)
+
+    n = ref.shape[0]
+    npre = max(int(c.preview) for c in controllers)
+    # Reference extended by its last value so every preview window is a plain slice (Eq. 38).
+    ref_ext = np.vstack([ref, np.repeat(ref[-1:], npre, axis=0)])
+    rl = np.ascontiguousarray(ref_ext[:, 0])
+    rr = np.ascontiguousarray(ref_ext[:, 1])
+    pl, pr = int(controllers[0].preview), int(controllers[1].preview)
+    cl, cr = controllers
+    out = Sample(n)
+    u = np.zeros((n, 2))
+    volt = np.zeros((n, 2))
+    step_ns = np.zeros(n, dtype=np.int64)
+    y, omega = out.y, out.omega
+    clock = time.perf_counter_ns
+    isfinite = math.isfinite
+
+    if reset:
+        plant.reset()
+        for c in controllers:
+            c.reset()
+    with plant.session():
+        for k in range(n):
+            plant.sample(out, k)
+            t0 = clock()
+            ul = cl.step(y[k, 0], rl[k:k + pl])
+            ur = cr.step(y[k, 1], rr[k:k + pr])
+            step_ns[k] = clock() - t0
+            if not (isfinite(ul) and isfinite(ur)):
+                raise InputError(f"controller output at t = {k * control_period:.3f} s: expected finite "
+                                 f"voltages, got left={ul!r}, right={ur!r}; nothing was sent to the motors")
+            u[k, 0] = ul
+            u[k, 1] = ur
+            vl, vr = ul, ur
+            if ff:
+                wl, wr = omega[k, 0], omega[k, 1]
+                vl += _feedforward(ff, wl, ul)
+                vr += _feedforward(ff, wr, ur)
+            vl = umax if vl > umax else (-umax if vl < -umax else vl)
+            vr = umax if vr > umax else (-umax if vr < -umax else vr)
+            volt[k, 0] = vl
+            volt[k, 1] = vr
+            plant.set_voltage(vl, vr)
+            plant.advance(nsub)
+
+    return Trace(
+        t=np.arange(n) * control_period, ref=ref, y=out.y, counts=out.counts, theta=out.theta,
+        u=u, voltage=volt, current=out.current, omega=out.omega, energy=out.energy, pose=out.pose,
+        step_us=step_ns / 1e3,
+        fallbacks=np.array([getattr(c, "fallbacks", 0) for c in controllers]),
+        meta={"plant": plant.name, "control_period": control_period, "friction_ff": ff,
+              "timestep": plant.timestep},
+    )

@@ -1,0 +1,331 @@
+"""The two plants behind one interface: the MuJoCo multibody robot and the linear black-box model.
+
+A plant holds two wheels. The closed-loop runner (:mod:`wmr_sim.loop`) drives
+it with a zero-order-hold voltage per wheel: ``set_voltage`` then
+``advance(nstep)`` physics steps, and reads it back with ``sample``.
+
+References
+----------
+Huynh, Verlinden, Vande Wouwer (2017): multibody model (section 3.1),
+black-box model G(s) = 1.715 / (s (0.09 s + 1)) (section 3.2, Eq. 5).
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Callable
+
+import mujoco
+import numpy as np
+from scipy.linalg import expm
+
+from controllers.models import K_PAPER, TAU_PAPER
+
+from . import actuation as _act
+from .errors import ConfigError, SimulationDiverged
+from .model import load_model
+from .params import DEFAULT, RobotParams
+
+__all__ = ["Plant", "LinearPlant", "MujocoPlant", "Sample"]
+
+
+class Sample:
+    """Preallocated per-run output arrays the plant writes into at each control sample k.
+
+    Arrays (N rows): ``y`` measured wheel angle [rad] (odometer estimate), ``counts``
+    odometer counts (int64), ``theta`` true wheel angle [rad], ``omega`` wheel speed
+    [rad/s], ``current`` [A], ``energy`` cumulative electrical energy [J] (integral of
+    U i dt), ``pose`` frame x [m], y [m], yaw [rad].
+    """
+
+    def __init__(self, n: int):
+        self.y = np.zeros((n, 2))
+        self.counts = np.zeros((n, 2), dtype=np.int64)
+        self.theta = np.zeros((n, 2))
+        self.omega = np.zeros((n, 2))
+        self.current = np.zeros((n, 2))
+        self.energy = np.zeros((n, 2))
+        self.pose = np.zeros((n, 3))
+
+
+class Plant(ABC):
+    """Interface of a two-wheel plant.
+
+    Attributes
+    ----------
+    timestep : float
+        Integration step [s]; the control period must be a whole multiple of it.
+    default_friction_ff : float
+        Friction feedforward [V] the runner adds by default (0.66 V on MuJoCo, 0 on the linear model).
+    u_max : float
+        Voltage limit [V].
+    """
+
+    timestep: float
+    default_friction_ff: float = 0.0
+    u_max: float = 12.0
+    name: str = "plant"
+
+    @abstractmethod
+    def reset(self) -> None:
+        """Return to rest at the origin, wheels at angle 0, voltages 0."""
+
+    @abstractmethod
+    def set_voltage(self, left: float, right: float) -> None:
+        """Hold these terminal voltages [V] (already limited) until the next call."""
+
+    @abstractmethod
+    def advance(self, nstep: int) -> None:
+        """Integrate ``nstep`` timesteps."""
+
+    @abstractmethod
+    def sample(self, out: Sample, k: int) -> None:
+        """Write the current measurements into row ``k`` of ``out``."""
+
+    def session(self):
+        """Context manager around a run (the MuJoCo plant installs its callback there)."""
+        return contextlib.nullcontext()
+
+
+class LinearPlant(Plant):
+    """Two independent copies of G(s) = K / (s (tau s + 1)), Eq. (5), discretised exactly (ZOH).
+
+    State per wheel: [angle (rad), speed (rad/s)]. The zero-order-hold
+    discretisation at ``timestep`` is exact, so any timestep that divides the
+    control period gives the same samples. There is no friction, no
+    quantisation unless ``quantise`` is set, and no current (``nan``).
+
+    Parameters
+    ----------
+    K : float
+        Gain [rad/s/V]; default the paper's 1.715.
+    tau : float
+        Time constant [s]; default the paper's 0.09.
+    timestep : float
+        Integration step [s]; default 0.01 (one step per control sample).
+    quantise : bool
+        Quantise the measured angle to odometer counts (1640 urad of wheel a count).
+    """
+
+    name = "linear"
+
+    def __init__(self, K: float = K_PAPER, tau: float = TAU_PAPER, timestep: float = 0.01,
+                 quantise: bool = False, params: RobotParams = DEFAULT):
+        if not (math.isfinite(timestep) and timestep > 0):
+            raise ConfigError(f"timestep: expected a finite time > 0 s, got {timestep!r}")
+        if not (math.isfinite(K) and math.isfinite(tau) and tau > 0):
+            raise ConfigError(f"linear plant: expected finite K and tau > 0, got K={K!r}, tau={tau!r}")
+        self.K, self.tau, self.timestep = float(K), float(tau), float(timestep)
+        self.u_max = params.motor.u_max
+        self.quantise = quantise
+        # Wheel-angle resolution of the odometers, for the optional quantisation.
+        self._q = params.odometer.rad_per_count * params.odometer.radius / 0.05
+        A = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
+        B = np.array([[0.0], [K / tau]])
+        M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * timestep)   # exact ZOH
+        self._a = [float(v) for v in M[:2, :2].ravel()]
+        self._b = [float(v) for v in M[:2, 2]]
+        self.reset()
+
+    def reset(self) -> None:
+        self._x = [[0.0, 0.0], [0.0, 0.0]]
+        self._u = [0.0, 0.0]
+
+    def set_voltage(self, left: float, right: float) -> None:
+        self._u[0] = left
+        self._u[1] = right
+
+    def advance(self, nstep: int) -> None:
+        a00, a01, a10, a11 = self._a
+        b0, b1 = self._b
+        for j in (0, 1):
+            q, w = self._x[j]
+            u = self._u[j]
+            for _ in range(nstep):
+                q, w = a00 * q + a01 * w + b0 * u, a10 * q + a11 * w + b1 * u
+            self._x[j][0] = q
+            self._x[j][1] = w
+
+    def sample(self, out: Sample, k: int) -> None:
+        for j in (0, 1):
+            q, w = self._x[j]
+            out.theta[k, j] = q
+            out.omega[k, j] = w
+            if self.quantise:
+                c = math.floor(q / self._q + 0.5)
+                out.counts[k, j] = c
+                out.y[k, j] = c * self._q
+            else:
+                out.y[k, j] = q
+        out.current[k] = math.nan
+        out.energy[k] = math.nan
+        # Straight-line kinematics for the pose is not modelled on the linear plant.
+        out.pose[k] = 0.0
+
+
+class MujocoPlant(Plant):
+    """The 8-body MuJoCo robot with DC-motor actuation and quantised odometers.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Motor, friction and odometer constants (default: the paper's).
+    timestep : float, optional
+        Physics timestep [s]; default the MJCF file's (1 ms).
+    actuation : {"callback", "native"}
+        ``"callback"`` (reference): the Python DC-motor callback of
+        :mod:`wmr_sim.actuation`; ``"native"``: MuJoCo 4's ``dcmotor`` actuator
+        with the same constants (faster; no inductance-free stiction option).
+    path : path, optional
+        MJCF scene file (default ``robot_mjcf/scene.xml``).
+    edit : callable, optional
+        ``edit(spec)`` applied to the :class:`mujoco.MjSpec` before compiling
+        (model variations: masses, friction, contact).
+    rng : numpy.random.Generator, optional
+        Source of odometer noise when ``params.odometer.noise_std_counts > 0``.
+    settle : float
+        Time [s] the robot is left at rest after loading to settle on its
+        contacts; the settled state is the reset state.
+    """
+
+    name = "mujoco"
+
+    def __init__(self, params: RobotParams = DEFAULT, *, timestep: float | None = None,
+                 actuation: str = "callback", path: str | Path | None = None,
+                 edit: Callable[[mujoco.MjSpec], None] | None = None,
+                 rng: np.random.Generator | None = None, settle: float = 0.5):
+        if actuation not in ("callback", "native"):
+            raise ConfigError(f"actuation: expected 'callback' or 'native', got {actuation!r}")
+        self.params = params
+        self.actuation = actuation
+        motor = params.motor
+
+        def _edit(spec):
+            if edit is not None:
+                edit(spec)
+            if actuation == "native":
+                _act.configure_native_dcmotor(spec, motor)
+
+        self.model, self.index = load_model(path, timestep=timestep, edit=_edit)
+        m = self.model
+        self.timestep = float(m.opt.timestep)
+        self.u_max = motor.u_max
+        self.default_friction_ff = params.friction.compensation_v
+        # Divergence must be seen, not silently reset (API-NOTES: auto-reset after BADQACC).
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+        self.data = mujoco.MjData(m)
+        ix = self.index
+        self.callback = _act.DCMotorCallback(m, ix.wheel_dof, ix.actuator, motor, params.friction)
+        if actuation == "native":
+            if params.friction.stiction:
+                raise ConfigError("actuation 'native': stiction needs the callback path; got friction.stiction=True")
+        self._warn = self.data.warning.number          # live view of MuJoCo's warning counters
+        odo = params.odometer
+        self._rad_per_count = odo.rad_per_count
+        # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model.
+        self._y_per_count = odo.rad_per_count * odo.radius / ix.wheel_radius
+        self._noise = float(odo.noise_std_counts)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._wq = [int(a) for a in ix.wheel_qpos]
+        self._wd = [int(a) for a in ix.wheel_dof]
+        self._oq = [int(a) for a in ix.odo_qpos]
+        self._rq = ix.root_qpos
+        self._act = [int(a) for a in ix.actuator]
+        # Settle once on the contacts with zero voltage; that state is the reset state.
+        self._state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        d = self.data
+        mujoco.mj_resetData(m, d)
+        with self.session():
+            nset = int(round(settle / self.timestep))
+            if nset:
+                mujoco.mj_step(m, d, nstep=nset)
+        self._check("settling at rest")
+        d.qvel[:] = 0.0
+        d.time = 0.0
+        self._x0 = np.empty(mujoco.mj_stateSize(m, self._state_kind))
+        mujoco.mj_getState(m, d, self._x0, self._state_kind)
+        self.reset()
+
+    # -- interface -------------------------------------------------------------------------
+    def session(self):
+        if self.actuation == "callback":
+            return _act.installed(self.callback)
+        return contextlib.nullcontext()
+
+    def reset(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_setState(m, d, self._x0, self._state_kind)
+        self.callback.reset()
+        if self.params.friction.stiction:
+            for dof in self._wd:
+                m.dof_frictionloss[dof] = self.callback.coulomb
+        self._u = [0.0, 0.0]
+        self._energy_native = [0.0, 0.0]
+        self._odo0 = [float(d.qpos[a]) for a in self._oq]
+        self._wheel0 = [float(d.qpos[a]) for a in self._wq]
+
+    def set_voltage(self, left: float, right: float) -> None:
+        self._u[0] = left
+        self._u[1] = right
+        if self.actuation == "callback":
+            v = self.callback.voltage
+            v[0] = left
+            v[1] = right
+        else:
+            c = self.data.ctrl
+            c[self._act[0]] = left
+            c[self._act[1]] = right
+
+    def advance(self, nstep: int) -> None:
+        m, d = self.model, self.data
+        if self.actuation == "native":
+            # Electrical energy with the speed at the start of the interval (the callback integrates per step).
+            mot = self.params.motor
+            for j in (0, 1):
+                u = self._u[j]
+                self._energy_native[j] += u * (u - mot.Kb * d.qvel[self._wd[j]]) / mot.R * nstep * self.timestep
+        mujoco.mj_step(m, d, nstep=nstep)
+        if self._warn.any():
+            self._check(f"t = {d.time:.3f} s")
+
+    def sample(self, out: Sample, k: int) -> None:
+        d = self.data
+        qpos, qvel = d.qpos, d.qvel
+        noise = self._noise
+        mot = self.params.motor
+        for j in (0, 1):
+            a = (qpos[self._oq[j]] - self._odo0[j]) / self._rad_per_count
+            if noise:
+                a += self._rng.normal(0.0, noise)
+            c = math.floor(a + 0.5)
+            out.counts[k, j] = c
+            out.y[k, j] = c * self._y_per_count
+            out.theta[k, j] = qpos[self._wq[j]] - self._wheel0[j]
+            w = qvel[self._wd[j]]
+            out.omega[k, j] = w
+            if self.actuation == "callback":
+                out.current[k, j] = self.callback.current[j]
+                out.energy[k, j] = self.callback.energy[j]
+            else:
+                out.current[k, j] = (self._u[j] - mot.Kb * w) / mot.R
+                out.energy[k, j] = self._energy_native[j]
+        r = self._rq
+        out.pose[k, 0] = qpos[r]
+        out.pose[k, 1] = qpos[r + 1]
+        qw, qx, qy, qz = qpos[r + 3], qpos[r + 4], qpos[r + 5], qpos[r + 6]
+        out.pose[k, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _check(self, where: str) -> None:
+        """Raise :class:`SimulationDiverged` if MuJoCo raised any warning or the state is not finite."""
+        d = self.data
+        names = [name for name, w in mujoco.mjtWarning.__members__.items()
+                 if name != "mjNWARNING" and d.warning[w].number > 0]
+        if names or not np.all(np.isfinite(d.qpos)):
+            info = ", ".join(f"{n} (dof/info {d.warning[getattr(mujoco.mjtWarning, n)].lastinfo})" for n in names)
+            raise SimulationDiverged(f"MuJoCo simulation diverged at {where}: "
+                                     f"{info or 'non-finite state'}; try a smaller timestep or check the model")
+
