@@ -325,8 +325,6 @@ class GPC(Controller):
                     lo, hi = max(lo, -self.dumax), min(hi, self.dumax)
                 dU = np.clip(dU, lo, hi)
             else:
-                saved = list(self._yp), list(self._dup)
-                self._yp[:] = ypast.tolist()
                 sv = np.concatenate([r_preview, dupast, ypast])
                 f = self._G @ sv
                 lo = np.array(self._lo)
@@ -334,7 +332,6 @@ class GPC(Controller):
                 lo[: self.nu] = -self.umax - self._u
                 up[: self.nu] = self.umax - self._u
                 v, ok = self._qp.solve(f, lo, up)
-                self._yp[:], self._dup[:] = saved
                 if ok:
                     dU = np.diff(np.concatenate([[0.0], v]))
         dfull = np.zeros(self.ny)
