@@ -1,13 +1,35 @@
 """Controllers of the paper (PID, GPC, LQ-MPC), independent of MuJoCo.
 
-This package imports numpy, scipy, control and osqp only; never mujoco or
-``wmr_sim``.
+This package imports numpy, scipy, control, osqp and daqp only; never mujoco
+or ``wmr_sim``.
+
+Public API
+----------
+``build(name, params, model=None)``
+    A controller by name ("pid", "gpc", "lqmpc") and tuning (see
+    :mod:`controllers.registry`); ``parse_params`` converts CLI strings.
+``PID``, ``GPC``, ``LQMPC``
+    The laws (Eqs. 6-7, 8-24, 25-47); ``Controller`` is their interface.
+``pid_phase_margin``, ``nichols_chart``
+    The PID loop analysis (Fig. 8).
+``GPC.open_loop_prediction``
+    The prediction at a sample (Fig. 10).
+``mcas``, ``lqmpc_design``
+    The offline LQ-MPC matrices and the maximal controlled admissible set.
 """
 from .base import Controller
 from .errors import ControllerError, SolverError, TuningError
+from .gpc import GPC, carima, prediction_matrices, preview_map
+from .lqmpc import LQMPC, autonomous_model, lqmpc_design, mcas, steady_state_map
 from .models import K_PAPER, TAU_PAPER, TS_PAPER, DiscreteModel, black_box_tf, discretise
+from .pid import PID, nichols_chart, pid_loop, pid_phase_margin, pid_tf
+from .registry import CONTROLLERS, PARAM_KINDS, build, defaults, parse_params, parse_value
 
 __all__ = [
     "Controller", "ControllerError", "SolverError", "TuningError",
     "DiscreteModel", "black_box_tf", "discretise", "K_PAPER", "TAU_PAPER", "TS_PAPER",
+    "PID", "GPC", "LQMPC", "build", "parse_params", "parse_value", "defaults", "CONTROLLERS", "PARAM_KINDS",
+    "pid_tf", "pid_loop", "pid_phase_margin", "nichols_chart",
+    "carima", "prediction_matrices", "preview_map",
+    "steady_state_map", "autonomous_model", "lqmpc_design", "mcas",
 ]

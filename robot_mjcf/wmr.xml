@@ -33,12 +33,14 @@
              priority 1 makes their solref, solimp and friction the contact's, not a mix with the floor's. -->
         <geom contype="2" conaffinity="1" group="3" density="0" priority="1"/>
         <default class="tyre">
-          <!-- Table 2: vertical stiffness 1e5 N/m, damping 30 N s/m, mapped per unit of the
-               nominal vertical load 10 N (m_n = 10/9.81 kg) to MuJoCo's direct solref
-               format: solref = (-k/m_n, -c/m_n). Coulomb coefficient: one value only,
-               the dynamic 0.8 of Table 2 (see README). Single-point contact of a sphere
-               of the tyre's outer radius stands in for the torus. -->
-          <geom type="sphere" size="0.05" friction="0.8 0.005 0.0001" solref="-98100 -29.43"
+          <!-- Table 2: vertical stiffness k = 1e5 N/m, mapped per unit of the nominal vertical
+               load (10 N, m_n = 10/9.81 kg) to MuJoCo's direct solref format: solref[0] = -k/m_n.
+               Damping: critical, solref[1] = -2 sqrt(k/m_n) (Table 2's "vertical damping 30",
+               printed without a unit, read as 30 N s/m gives a damping ratio of 0.047, which
+               leaves a sustained hop limit cycle and soft, creeping friction; see README).
+               Coulomb coefficient: one value only, the dynamic 0.8 of Table 2 (see README).
+               A sphere of the tyre's outer radius gives the single contact point of the torus. -->
+          <geom type="sphere" size="0.05" friction="0.8 0.005 0.0001" solref="-98100 -626"
                 solimp="0.95 0.95 0.001 0.5 2" condim="3"/>
         </default>
         <default class="odometer">

@@ -41,11 +41,21 @@ def motor_torque(u: float, w: float, motor: MotorParams) -> float:
 class DCMotorCallback:
     """MuJoCo control callback computing the two wheel torques from the held voltages.
 
-    The voltages are read from :attr:`voltage` (a length-2 array, written by
-    the plant at each control sample, zero-order hold in between). Per
-    physics step it writes ``d.ctrl`` (torque actuators, N m), the armature
-    current :attr:`current` [A] and accumulates the electrical energy
-    :attr:`energy` = integral of U i dt [J] per wheel.
+    The voltages are read from :attr:`voltage` (a 2-list [V], written by the
+    plant at each control sample, zero-order hold in between). Per physics
+    step the callback writes ``d.ctrl`` (torque actuators, N m):
+
+    - L neglected (default): ``tau = Km (U - Kb w) / R - B w``, Eqs. (1)-(3);
+      the current and the electrical energy follow exactly from the voltage and
+      the wheel angle travelled (see :meth:`interval_energy`), so nothing else is
+      done per step: this is the hot path.
+    - with inductance: Eq. (1) integrated exactly over each step with the speed
+      held, i <- i_ss + (i - i_ss) exp(-R dt / L); :attr:`current` [A] and
+      :attr:`energy` [J] are updated per step.
+    - with stiction: the wheel joints' frictionloss bound follows the Stribeck
+      curve Fc + (Fs - Fc) exp(-(w / w_s)^2) of the current speed.
+
+    Call :meth:`bind` with the plant's ``MjData`` to get the function to install.
 
     Parameters
     ----------
@@ -60,59 +70,80 @@ class DCMotorCallback:
     def __init__(self, m: mujoco.MjModel, dofs, actuators, motor: MotorParams, friction: FrictionParams):
         self.motor = motor
         self.friction = friction
-        self.voltage = np.zeros(2)
-        self.current = np.zeros(2)
-        self.energy = np.zeros(2)
-        self._dofs = [int(i) for i in dofs]
-        self._acts = [int(i) for i in actuators]
-        self._dt = float(m.opt.timestep)
-        self._last_time = -1.0
+        self.voltage = [0.0, 0.0]
+        self.current = [0.0, 0.0]
+        self.energy = [0.0, 0.0]
+        self.dofs = [int(i) for i in dofs]
+        self.acts = [int(i) for i in actuators]
+        self.dt = float(m.opt.timestep)
         self.coulomb = friction.coulomb_torque(motor)
-        for dof in self._dofs:
+        for dof in self.dofs:
             m.dof_frictionloss[dof] = self.coulomb
-        # Constants hoisted out of the per-step path.
-        self._g = motor.Km / motor.R
-        self._kb = motor.Kb
-        self._km = motor.Km
-        self._b = motor.B
-        self._r = motor.R
-        self._inductive = bool(motor.use_inductance and motor.L > 0)
-        self._decay = math.exp(-motor.R * self._dt / motor.L) if self._inductive else 0.0
-        self._stiction = bool(friction.stiction)
-        self._extra = (friction.static_ratio - 1.0) * self.coulomb
-        self._ws2 = friction.stribeck_speed ** 2
+        self.inductive = bool(motor.use_inductance and motor.L > 0)
+        self.stiction = bool(friction.stiction)
+        #: True when the per-step callback only writes the torques (L = 0, no stiction).
+        self.algebraic = not (self.inductive or self.stiction)
+        self._last_time = -1.0
 
     def reset(self) -> None:
         """Zero the voltages, current and energy (call with the plant's reset)."""
-        self.voltage[:] = 0.0
-        self.current[:] = 0.0
-        self.energy[:] = 0.0
+        for j in (0, 1):
+            self.voltage[j] = 0.0
+            self.current[j] = 0.0
+            self.energy[j] = 0.0
         self._last_time = -1.0
 
-    def __call__(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        qvel = d.qvel
-        ctrl = d.ctrl
+    def interval_energy(self, u: float, dtheta: float, duration: float) -> float:
+        """Exact electrical energy [J] of one ZOH interval with L = 0.
+
+        With i = (U - Kb w) / R and U held, integral U i dt = U (U T - Kb dtheta) / R.
+        """
+        mot = self.motor
+        return u * (u * duration - mot.Kb * dtheta) / mot.R
+
+    def bind(self, d: mujoco.MjData):
+        """Return the control callback ``f(m, d)`` for this ``MjData`` (views cached: no allocation per step)."""
+        mot = self.motor
+        g = mot.Km / mot.R                       # torque per volt [N m/V]
+        cw = mot.Km * mot.Kb / mot.R + mot.B     # back-EMF + viscous damping [N m s/rad]
+        qv, ctrl = d.qvel, d.ctrl
+        v = self.voltage
+        i0, i1 = self.dofs
+        a0, a1 = self.acts
+        general = self._general
+
+        if self.algebraic:
+            def dc_motor(m_, d_):
+                if d_ is not d:
+                    return general(m_, d_)
+                ctrl[a0] = g * v[0] - cw * qv[i0]   # Eqs. (1)-(3), L = 0
+                ctrl[a1] = g * v[1] - cw * qv[i1]
+            return dc_motor
+        return general
+
+    def _general(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        mot = self.motor
+        qvel, ctrl = d.qvel, d.ctrl
         new_step = d.time != self._last_time
         self._last_time = d.time
         for j in (0, 1):
-            dof = self._dofs[j]
-            w = qvel[dof]
+            dof = self.dofs[j]
+            w = float(qvel[dof])
             u = self.voltage[j]
-            if self._inductive:
-                # Eq. (1) integrated exactly over one step with w held: i -> i_ss + (i - i_ss) e^{-R dt / L}.
+            if self.inductive:
                 if new_step:
-                    i_ss = (u - self._kb * w) / self._r
-                    self.current[j] = i_ss + (self.current[j] - i_ss) * self._decay
+                    i_ss = (u - mot.Kb * w) / mot.R
+                    self.current[j] = i_ss + (self.current[j] - i_ss) * math.exp(-mot.R * self.dt / mot.L)  # Eq. (1)
+                    self.energy[j] += u * self.current[j] * self.dt
                 i = self.current[j]
             else:
-                i = (u - self._kb * w) / self._r          # Eq. (1) with L = 0
+                i = (u - mot.Kb * w) / mot.R          # Eq. (1) with L = 0
                 self.current[j] = i
-            ctrl[self._acts[j]] = self._km * i - self._b * w   # Eqs. (2)-(3)
-            if new_step:
-                self.energy[j] += u * i * self._dt
-            if self._stiction:
-                # Stribeck: frictionloss bound = Coulomb + (static - Coulomb) exp(-(w/w_s)^2).
-                m.dof_frictionloss[dof] = self.coulomb + self._extra * math.exp(-w * w / self._ws2)
+            ctrl[self.acts[j]] = mot.Km * i - mot.B * w   # Eqs. (2)-(3)
+            if self.stiction:
+                f = self.friction
+                m.dof_frictionloss[dof] = self.coulomb * (
+                    1.0 + (f.static_ratio - 1.0) * math.exp(-(w / f.stribeck_speed) ** 2))
 
 
 @contextlib.contextmanager

@@ -177,7 +177,7 @@ class MujocoPlant(Plant):
     actuation : {"callback", "native"}
         ``"callback"`` (reference): the Python DC-motor callback of
         :mod:`wmr_sim.actuation`; ``"native"``: MuJoCo 4's ``dcmotor`` actuator
-        with the same constants (faster; no inductance-free stiction option).
+        with the same constants (faster; without the stiction and inductance options).
     path : path, optional
         MJCF scene file (default ``robot_mjcf/scene.xml``).
     edit : callable, optional
@@ -218,9 +218,13 @@ class MujocoPlant(Plant):
         self.data = mujoco.MjData(m)
         ix = self.index
         self.callback = _act.DCMotorCallback(m, ix.wheel_dof, ix.actuator, motor, params.friction)
+        self._cb = self.callback.bind(self.data)
         if actuation == "native":
-            if params.friction.stiction:
-                raise ConfigError("actuation 'native': stiction needs the callback path; got friction.stiction=True")
+            if params.friction.stiction or motor.use_inductance:
+                raise ConfigError("actuation 'native': stiction and inductance need the reference callback path "
+                                  f"(actuation='callback'); got stiction={params.friction.stiction}, "
+                                  f"use_inductance={motor.use_inductance}")
+        self._exact_energy = actuation == "native" or self.callback.algebraic
         self._warn = self.data.warning.number          # live view of MuJoCo's warning counters
         odo = params.odometer
         self._rad_per_count = odo.rad_per_count
@@ -251,7 +255,7 @@ class MujocoPlant(Plant):
     # -- interface -------------------------------------------------------------------------
     def session(self):
         if self.actuation == "callback":
-            return _act.installed(self.callback)
+            return _act.installed(self._cb)
         return contextlib.nullcontext()
 
     def reset(self) -> None:
@@ -263,7 +267,7 @@ class MujocoPlant(Plant):
             for dof in self._wd:
                 m.dof_frictionloss[dof] = self.callback.coulomb
         self._u = [0.0, 0.0]
-        self._energy_native = [0.0, 0.0]
+        self._energy = [0.0, 0.0]
         self._odo0 = [float(d.qpos[a]) for a in self._oq]
         self._wheel0 = [float(d.qpos[a]) for a in self._wq]
 
@@ -271,9 +275,8 @@ class MujocoPlant(Plant):
         self._u[0] = left
         self._u[1] = right
         if self.actuation == "callback":
-            v = self.callback.voltage
-            v[0] = left
-            v[1] = right
+            self.callback.voltage[0] = left
+            self.callback.voltage[1] = right
         else:
             c = self.data.ctrl
             c[self._act[0]] = left
@@ -281,15 +284,17 @@ class MujocoPlant(Plant):
 
     def advance(self, nstep: int) -> None:
         m, d = self.model, self.data
-        if self.actuation == "native":
-            # Electrical energy with the speed at the start of the interval (the callback integrates per step).
-            mot = self.params.motor
-            for j in (0, 1):
-                u = self._u[j]
-                self._energy_native[j] += u * (u - mot.Kb * d.qvel[self._wd[j]]) / mot.R * nstep * self.timestep
+        qpos = d.qpos
+        l0, r0 = qpos[self._wq[0]], qpos[self._wq[1]]
         mujoco.mj_step(m, d, nstep=nstep)
         if self._warn.any():
             self._check(f"t = {d.time:.3f} s")
+        if self._exact_energy:
+            # Integral of U i dt over the interval, exact for L = 0 (DCMotorCallback.interval_energy).
+            T = nstep * self.timestep
+            e = self.callback.interval_energy
+            self._energy[0] += e(self._u[0], qpos[self._wq[0]] - l0, T)
+            self._energy[1] += e(self._u[1], qpos[self._wq[1]] - r0, T)
 
     def sample(self, out: Sample, k: int) -> None:
         d = self.data
@@ -306,12 +311,12 @@ class MujocoPlant(Plant):
             out.theta[k, j] = qpos[self._wq[j]] - self._wheel0[j]
             w = qvel[self._wd[j]]
             out.omega[k, j] = w
-            if self.actuation == "callback":
+            if self._exact_energy:
+                out.current[k, j] = (self._u[j] - mot.Kb * w) / mot.R   # Eq. (1), L = 0
+                out.energy[k, j] = self._energy[j]
+            else:
                 out.current[k, j] = self.callback.current[j]
                 out.energy[k, j] = self.callback.energy[j]
-            else:
-                out.current[k, j] = (self._u[j] - mot.Kb * w) / mot.R
-                out.energy[k, j] = self._energy_native[j]
         r = self._rq
         out.pose[k, 0] = qpos[r]
         out.pose[k, 1] = qpos[r + 1]
