@@ -10,11 +10,16 @@ rise time
     of ``r_initial + 0.9 A`` by the output (10-90 % of the final set point).
     Crossing instants are linearly interpolated between samples.
 settling time
-    Time *measured from t0* after which the output stays within
-    ``band * |A|`` of ``r_final`` until the end of the trace; the instant the
-    output enters the band for the last time is linearly interpolated. The
-    paper's Table 4 settling times are reproduced by the 2 % band (see
-    docs/controllers.md), so ``band=0.02`` is the default.
+    Time after which the output stays within ``band * |A|`` of ``r_final``
+    until the end of the trace; the instant the output enters the band for the
+    last time is linearly interpolated. It is measured from an origin:
+    ``"t0"`` (the set-point step) or ``"rise"`` (the 10 % crossing, where the
+    rise time starts). The paper's Table 4 settling times (PID 1.08 s, GPC
+    0.38 s, LQMPC 0.41 s) are reproduced by the **5 % band measured from the
+    10 % crossing** (1.02, 0.38, 0.41 s on the linear model); the 2 % band
+    from t0 gives 2.05, 0.36, 0.39 s and the 5 % band from t0 1.06, 0.28,
+    0.31 s (see docs/controllers.md). The paper's convention is the default
+    of :func:`step_metrics` (``SETTLING_BAND_PAPER``, ``SETTLING_ORIGIN_PAPER``).
 overshoot
     ``100 * max(0, max_t sign(A) (y - r_final)) / |A|`` [%] over the trace.
 maximum input
@@ -31,10 +36,11 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["rise_time", "settling_time", "overshoot_pct", "max_abs_input", "input_energy",
-           "final_error", "step_metrics", "SETTLING_BAND_PAPER"]
+           "final_error", "step_metrics", "SETTLING_BAND_PAPER", "SETTLING_ORIGIN_PAPER"]
 
-#: Settling band that reproduces the settling times of the paper's Table 4.
-SETTLING_BAND_PAPER = 0.02
+#: Settling band and origin that reproduce the settling times of the paper's Table 4.
+SETTLING_BAND_PAPER = 0.05
+SETTLING_ORIGIN_PAPER = "rise"
 
 
 def _as_1d(name: str, x) -> np.ndarray:
@@ -81,17 +87,38 @@ def rise_time(t, y, r_final: float, r_initial: float = 0.0, lo: float = 0.1, hi:
     return _crossing(t, s, hi) - _crossing(t, s, lo)
 
 
-def settling_time(t, y, r_final: float, t0: float = 0.0, r_initial: float = 0.0, band: float = SETTLING_BAND_PAPER) -> float:
-    """Settling time [s] measured from ``t0`` for a band of ``band * |step|`` around ``r_final``.
+def settling_time(t, y, r_final: float, t0: float = 0.0, r_initial: float = 0.0, band: float = 0.02,
+                  origin: str = "t0") -> float:
+    """Settling time [s] for a band of ``band * |step|`` around ``r_final``.
 
-    Returns the (interpolated) instant of the last entry into the band minus
-    ``t0``; 0 if the output is never outside the band after ``t0``; nan if
-    the last sample is still outside the band.
+    Parameters
+    ----------
+    t, y : array_like
+        Time [s] and output, 1-D.
+    r_final, r_initial : float
+        Set point after and before the step at ``t0``.
+    band : float
+        Band as a fraction of the step amplitude (0.02 = 2 %).
+    origin : {"t0", "rise"}
+        Measure from the step instant ``t0`` or from the 10 % crossing.
+
+    Returns
+    -------
+    float
+        The (interpolated) instant of the last entry into the band minus the
+        origin; 0 if the output is never outside the band after ``t0``; nan if
+        the last sample is still outside the band.
     """
     t, y = _as_1d("t", t), _as_1d("y", y)
     amp = abs(r_final - r_initial)
     if amp == 0:
         return float("nan")
+    if origin == "t0":
+        t_origin = t0
+    elif origin == "rise":
+        t_origin = _crossing(t, (y - r_initial) / (r_final - r_initial), 0.1)
+    else:
+        raise ValueError(f"origin: expected 't0' or 'rise', got {origin!r}")
     tol = band * amp
     err = np.abs(y - r_final)
     outside = np.flatnonzero((err > tol) & (t >= t0 - 1e-12))
@@ -102,7 +129,7 @@ def settling_time(t, y, r_final: float, t0: float = 0.0, r_initial: float = 0.0,
         return float("nan")
     e0, e1 = err[i], err[i + 1]
     t_in = t[i] + (e0 - tol) / (e0 - e1) * (t[i + 1] - t[i])
-    return float(t_in - t0)
+    return float(t_in - t_origin)
 
 
 def overshoot_pct(y, r_final: float, r_initial: float = 0.0) -> float:
@@ -134,7 +161,8 @@ def final_error(y, r_final: float) -> float:
     return float(r_final - _as_1d("y", y)[-1])
 
 
-def step_metrics(t, r, y, u, t0: float, band: float = SETTLING_BAND_PAPER) -> dict:
+def step_metrics(t, r, y, u, t0: float, band: float = SETTLING_BAND_PAPER,
+                 origin: str = SETTLING_ORIGIN_PAPER) -> dict:
     """All step-response metrics of one wheel.
 
     Parameters
@@ -145,9 +173,9 @@ def step_metrics(t, r, y, u, t0: float, band: float = SETTLING_BAND_PAPER) -> di
         Set point [rad], output [rad] and input [V] samples.
     t0 : float
         Instant of the set-point step [s]; the settling time is measured from it.
-    band : float
-        Settling band as a fraction of the step (default 2 %, the convention
-        that reproduces the paper's Table 4).
+    band, origin : float, str
+        Settling convention (see :func:`settling_time`); the default, 5 %
+        measured from the 10 % crossing, reproduces the paper's Table 4.
 
     Returns
     -------
@@ -161,7 +189,7 @@ def step_metrics(t, r, y, u, t0: float, band: float = SETTLING_BAND_PAPER) -> di
     r_initial, r_final = float(r[0]), float(r[-1])
     return {
         "rise_time_s": rise_time(t, y, r_final, r_initial),
-        "settling_time_s": settling_time(t, y, r_final, t0, r_initial, band),
+        "settling_time_s": settling_time(t, y, r_final, t0, r_initial, band, origin),
         "overshoot_pct": overshoot_pct(y, r_final, r_initial),
         "max_abs_input_v": max_abs_input(u),
         "input_energy_v2s": input_energy(t, u),

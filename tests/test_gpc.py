@@ -1,0 +1,234 @@
+"""GPC (Eqs. 8-24) against hand-derived matrices, the closed form, scipy QPs and Table 4."""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize, minimize_scalar
+
+from controllers import GPC, TuningError, build, carima, discretise, prediction_matrices
+from wmr_sim.loop import run_closed_loop
+from wmr_sim.metrics import step_metrics
+from wmr_sim.plants import LinearPlant
+
+TS, K, TAU = 0.01, 1.715, 0.09
+
+
+def step_reference(amp=1.0, t0=1.0, T=4.0):
+    n = int(round(T / TS)) + 1
+    t = np.arange(n) * TS
+    return t, np.where(t >= t0 - 1e-9, amp, 0.0)
+
+
+def test_carima_matches_eq11():
+    A, b = carima(discretise())
+    e = math.exp(-TS / TAU)
+    # Eq. (11) of the paper, typed in here as the outside reference.
+    a_eq11 = [1.0, -(e + 1), e]
+    b_eq11 = [K * TS + K * TAU * e - K * TAU, -K * TS * e + K * TAU - K * TAU * e]
+    np.testing.assert_allclose(A, np.convolve(a_eq11, [1, -1]), atol=1e-12)
+    np.testing.assert_allclose(b, b_eq11, rtol=1e-9)
+
+
+def test_prediction_matrices_by_hand_ny3_nu2():
+    A, b = carima(discretise())
+    _, A1, A2, A3 = A
+    b1, b2 = b
+    H, P, Q = prediction_matrices(A, b, 3, 2)
+    # y1 = -A1 y0 - A2 y-1 - A3 y-2 + b1 du0 + b2 du-1
+    # y2 = -A1 y1 - A2 y0 - A3 y-1 + b1 du1 + b2 du0
+    # y3 = -A1 y2 - A2 y1 - A3 y0 + b1 du2 + b2 du1     (du2 = 0 beyond nu = 2)
+    H_hand = np.array([[b1, 0.0],
+                       [b2 - A1 * b1, b1],
+                       [-A1 * (b2 - A1 * b1) - A2 * b1, b2 - A1 * b1]])
+    P_hand = np.array([[b2], [-A1 * b2], [A1 * A1 * b2 - A2 * b2]])
+    Q_hand = np.array([[-A1, -A2, -A3],
+                       [A1 * A1 - A2, A1 * A2 - A3, A1 * A3],
+                       [-A1 * (A1 * A1 - A2) + A1 * A2 - A3, -A1 * (A1 * A2 - A3) + A2 * A2, -A1 * A1 * A3 + A2 * A3]])
+    np.testing.assert_allclose(H, H_hand, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(P, P_hand, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(Q, Q_hand, rtol=1e-10, atol=1e-12)
+
+
+def free_response(A, b, ypast, dupast, ny):
+    """Output with zero future increments, by the CARIMA difference equation (Eq. 10)."""
+    y = list(ypast[::-1])          # oldest first
+    du = list(dupast[::-1]) + [0.0] * (ny + 1)
+    out = []
+    n0 = len(dupast)
+    for i in range(ny):
+        yk = -sum(A[j] * y[-j] for j in range(1, len(A)))
+        yk += sum(b[j - 1] * du[n0 + 1 + i - j] for j in range(1, len(b) + 1) if n0 + 1 + i - j >= 0)
+        y.append(yk)
+        out.append(yk)
+    return np.array(out)
+
+
+def gpc_with_past(ctrl, ypast, dupast, u_prev):
+    ctrl.reset(0.0, u_prev)
+    ctrl._yp[:] = list(ypast[1:]) + [0.0]        # step() pushes y_k in front
+    ctrl._dup[:] = list(dupast)
+    return ctrl
+
+
+@pytest.mark.parametrize("ny,nu,na,lam", [(28, 1, 18, 1.0), (10, 3, 4, 0.5), (5, 5, 0, 0.0)])
+def test_unconstrained_equals_closed_form(ny, nu, na, lam):
+    rng = np.random.default_rng(ny + nu)
+    model = discretise()
+    A, b = carima(model)
+    ypast = rng.standard_normal(3)
+    dupast = rng.standard_normal(1)
+    rprev = rng.standard_normal(na + 1)
+    c = gpc_with_past(GPC(model, ny=ny, nu=nu, na=na, lam=lam, umax=1e6), ypast, dupast, 0.3)
+    u = c.step(ypast[0], rprev)
+    # closed form: min ||r - f - G du||^2 + lam ||du||^2, G the step-response Toeplitz matrix
+    f = free_response(A, b, ypast, dupast, ny)
+    # step response coefficients of the increment model: response to du_k = 1
+    s = np.zeros(ny)
+    yv, duv = [0.0, 0.0, 0.0], [1.0] + [0.0] * ny
+    for i in range(ny):
+        yk = -sum(A[j] * yv[-j] for j in range(1, 4)) + sum(b[j - 1] * duv[i - j + 1] for j in (1, 2) if i - j + 1 >= 0)
+        yv.append(yk)
+        s[i] = yk
+    G = np.zeros((ny, nu))
+    for j in range(nu):
+        G[j:, j] = s[: ny - j]
+    r = np.array([rprev[min(i, na)] for i in range(1, ny + 1)])
+    du = np.linalg.lstsq(np.vstack([G, math.sqrt(lam) * np.eye(nu)]), np.concatenate([r - f, np.zeros(nu)]), rcond=None)[0]
+    assert u == pytest.approx(0.3 + du[0], abs=1e-9)
+
+
+def qp_reference(ctrl, ypast, dupast, u_prev, rprev, dumax):
+    """min x'Sx - x'a  s.t. Mx <= d (Eqs. 22-24) by scipy SLSQP on the increments."""
+    H, P, Q, nu = ctrl.H, ctrl.P, ctrl.Q, ctrl.nu
+    e = ctrl.E @ rprev - P @ dupast - Q @ ypast
+    S = H.T @ H + ctrl.lam * np.eye(nu)
+    a = 2 * H.T @ e
+    L = np.tril(np.ones((nu, nu)))
+    cons = [{"type": "ineq", "fun": lambda x: 12.0 - u_prev - L @ x, "jac": lambda x: -L},
+            {"type": "ineq", "fun": lambda x: 12.0 + u_prev + L @ x, "jac": lambda x: L}]
+    bounds = [(-dumax, dumax)] * nu if dumax else None
+    best = None
+    for x0 in (np.zeros(nu), np.linalg.solve(S, a / 2)):
+        res = minimize(lambda x: x @ S @ x - x @ a, x0, jac=lambda x: 2 * S @ x - a, constraints=cons,
+                       bounds=bounds, method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+        if best is None or res.fun < best.fun:
+            best = res
+    return u_prev + best.x[0], best
+
+
+@pytest.mark.parametrize("nu,dumax", [(5, None), (5, 2.0), (28, None)])
+def test_constrained_equals_scipy_on_random_instances(nu, dumax):
+    rng = np.random.default_rng(nu * 7 + (dumax is not None))
+    model = discretise()
+    c = GPC(model, ny=28, nu=nu, na=18, lam=1.0, constrained=True, dumax=dumax)
+    active = 0
+    for trial in range(15):
+        ypast = rng.uniform(-1, 1, 3) + rng.choice([0, 5, -8])
+        dupast = rng.uniform(-2, 2, 1)
+        rprev = np.full(19, rng.uniform(-30, 30))
+        rprev[: rng.integers(0, 19)] = ypast[0]
+        u_prev = rng.uniform(-12, 12)
+        gpc_with_past(c, ypast, dupast, u_prev)
+        u = c.step(ypast[0], rprev)
+        u_ref, res = qp_reference(c, ypast, dupast, u_prev, rprev, dumax)
+        assert abs(u) <= 12.0 + 1e-12
+        assert c.max_violation <= 1e-9
+        if dumax:
+            assert abs(u - u_prev) <= dumax + 1e-9
+        assert u == pytest.approx(u_ref, abs=2e-5), (trial, res.message)
+        active += abs(abs(u) - 12.0) < 1e-6 or (dumax is not None and abs(abs(u - u_prev) - dumax) < 1e-6)
+    assert c.fallbacks == 0
+    assert active >= 3      # the instances do exercise the bounds
+
+
+def test_nu1_clip_equals_scalar_minimisation():
+    rng = np.random.default_rng(3)
+    c = GPC(constrained=True, dumax=1.5)
+    for _ in range(20):
+        ypast = rng.uniform(-1, 1, 3)
+        dupast = rng.uniform(-1, 1, 1)
+        rprev = np.full(19, rng.uniform(-20, 20))
+        u_prev = rng.uniform(-12, 12)
+        gpc_with_past(c, ypast, dupast, u_prev)
+        u = c.step(ypast[0], rprev)
+        e = c.E @ rprev - c.P @ dupast - c.Q @ ypast
+        S = (c.H.T @ c.H + c.lam).item()
+        a = (2 * c.H.T @ e).item()
+        lo, hi = max(-12 - u_prev, -1.5), min(12 - u_prev, 1.5)
+        res = minimize_scalar(lambda x: S * x * x - a * x, bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-12})
+        assert u == pytest.approx(u_prev + res.x, abs=1e-7)
+
+
+def test_open_loop_prediction_one_step_is_exact_on_the_model():
+    model = discretise()
+    c = GPC(model)
+    c.reset()
+    x = np.zeros(2)
+    r = np.ones(19)
+    for k in range(30):
+        y = (model.C @ x).item()
+        pred = c.open_loop_prediction(y, r)
+        u = c.step(y, r)
+        assert pred["u"][0] == pytest.approx(u)
+        x = model.A @ x + model.B[:, 0] * u
+        assert pred["y"][0] == pytest.approx((model.C @ x).item(), abs=1e-12)
+    assert pred["y"].shape == (28,) and pred["i"][-1] == 28
+
+
+def test_table4_gpc_linear_model():
+    t, r = step_reference()
+    trp = run_closed_loop(LinearPlant(), [build("pid", {}), build("pid", {})], r)
+    tr = run_closed_loop(LinearPlant(), [build("gpc", {}), build("gpc", {})], r)
+    m = step_metrics(tr.t, tr.ref[:, 0], tr.y[:, 0], tr.u[:, 0], 1.0)
+    benefit = 100 * (1 - m["max_abs_input_v"] / np.max(np.abs(trp.u[:, 0])))
+    assert abs(m["rise_time_s"] - 0.33) <= 0.05, m
+    assert abs(m["max_abs_input_v"] - 3.1) <= 0.31, m
+    assert m["overshoot_pct"] <= 1.0, m
+    assert abs(benefit - 74) <= 5, benefit
+    assert abs(m["settling_time_s"] - 0.38) <= 0.07, m
+    # anticipation: the wheel moves before the step at t0 = 1 s
+    assert tr.y[np.searchsorted(tr.t, 0.99), 0] > 1e-3
+    # constrained at n_u = 1 gives the same response (bounds inactive)
+    trc = run_closed_loop(LinearPlant(), [build("gpc", {"constrained": True}) for _ in range(2)], r)
+    np.testing.assert_allclose(trc.u, tr.u, atol=1e-12)
+
+
+def test_large_step_constrained_respects_bounds():
+    t, r = step_reference(amp=30.0, T=4.0)
+    for nu in (1, 5):
+        c = [build("gpc", {"constrained": True, "nu": nu, "dumax": "none"}) for _ in range(2)]
+        tr = run_closed_loop(LinearPlant(), c, r)
+        assert np.max(np.abs(tr.u)) <= 12.0
+        assert np.max(np.abs(tr.u)) == pytest.approx(12.0)
+        assert abs(tr.y[-1, 0] - 30.0) < 0.05
+        assert c[0].fallbacks == 0
+
+
+def test_fallback_counted_and_safe(monkeypatch):
+    c = GPC(nu=5, constrained=True)
+    garbage = np.full(5, 2e9)
+    monkeypatch.setattr(c._qp, "solve", lambda f, lo, up: (garbage, False))
+    c.reset()
+    r = np.full(19, 30.0)
+    us = [c.step(0.0, r) for _ in range(10)]
+    assert c.fallbacks == 10
+    assert all(math.isfinite(u) and abs(u) <= 12.0 for u in us)
+    assert us[-1] == 12.0
+
+
+@pytest.mark.parametrize("bad,match", [({"ny": 0}, "ny"), ({"ny": 3, "nu": 4}, "nu"), ({"na": -1}, "na"),
+                                       ({"lam": -0.1}, "lam"), ({"lam": float("inf")}, "lam"), ({"ny": "2.5"}, "ny"),
+                                       ({"nu": 1.5}, "nu"), ({"umax": -1}, "umax"), ({"dumax": 0}, "dumax"),
+                                       ({"solver": "cvx"}, "solver"), ({"lambda": 1}, "unknown parameter")])
+def test_invalid_tuning(bad, match):
+    with pytest.raises(TuningError, match=match):
+        build("gpc", bad)
+
+
+def test_params_from_strings():
+    c = build("gpc", {"ny": "10", "nu": "2", "na": "0", "lam": "0.5", "constrained": "true", "umax": "6"})
+    assert c.params == {"ny": 10, "nu": 2, "na": 0, "lam": 0.5, "constrained": True, "umax": 6.0,
+                        "dumax": None, "solver": "daqp", "ts": 0.01}
+    assert c.preview == 1
+    assert build("gpc", {}).params["ny"] == 28 and build("gpc", {}).preview == 19
