@@ -147,6 +147,25 @@ class DCMotorCallback:
 
 
 @contextlib.contextmanager
+def captured_warnings(sink: list):
+    """Route MuJoCo's warning messages into ``sink`` (not stderr) for the block; restore after.
+
+    The plant turns a warning into a :class:`~wmr_sim.errors.SimulationDiverged` carrying the message.
+    """
+    def keep(msg):
+        sink.append(" ".join(str(msg).split()))
+    try:
+        mujoco.set_mju_user_warning(keep)
+    except AttributeError:  # pragma: no cover - older bindings
+        yield sink
+        return
+    try:
+        yield sink
+    finally:
+        mujoco.set_mju_user_warning(None)
+
+
+@contextlib.contextmanager
 def installed(callback):
     """Install ``callback`` as MuJoCo's control callback for the block; restore the previous one after.
 

@@ -58,12 +58,17 @@ def load_spec(path: str | Path | None = None) -> mujoco.MjSpec:
 def compile_spec(spec: mujoco.MjSpec, source: str = "model") -> mujoco.MjModel:
     """Compile ``spec``; MuJoCo's error becomes a :class:`ModelError` naming ``source``.
 
-    Callbacks must not be installed while compiling (API-NOTES: MuJoCo #1014).
+    Compiling fails if a control callback is installed (API-NOTES: MuJoCo #1014,
+    #1376), so any installed one is removed for the compile and put back after.
     """
+    previous = mujoco.get_mjcb_control()
+    mujoco.set_mjcb_control(None)
     try:
         return spec.compile()
     except Exception as exc:
         raise ModelError(f"MJCF model {source}: could not be compiled: {_one_line(exc)}") from None
+    finally:
+        mujoco.set_mjcb_control(previous)
 
 
 @dataclass(frozen=True)

@@ -225,6 +225,7 @@ class MujocoPlant(Plant):
                                   f"(actuation='callback'); got stiction={params.friction.stiction}, "
                                   f"use_inductance={motor.use_inductance}")
         self._exact_energy = actuation == "native" or self.callback.algebraic
+        self._messages: list[str] = []
         self._warn = self.data.warning.number          # live view of MuJoCo's warning counters
         odo = params.odometer
         self._rad_per_count = odo.rad_per_count
@@ -253,10 +254,16 @@ class MujocoPlant(Plant):
         self.reset()
 
     # -- interface -------------------------------------------------------------------------
+    @contextlib.contextmanager
     def session(self):
-        if self.actuation == "callback":
-            return _act.installed(self._cb)
-        return contextlib.nullcontext()
+        """Install the motor callback (callback path) and capture MuJoCo's warnings for the run."""
+        self._messages.clear()
+        with _act.captured_warnings(self._messages):
+            if self.actuation == "callback":
+                with _act.installed(self._cb):
+                    yield self
+            else:
+                yield self
 
     def reset(self) -> None:
         m, d = self.model, self.data
@@ -331,6 +338,7 @@ class MujocoPlant(Plant):
                  if name != "mjNWARNING" and d.warning[w].number > 0]
         if names or not np.all(np.isfinite(d.qpos)):
             info = ", ".join(f"{n} (dof/info {d.warning[getattr(mujoco.mjtWarning, n)].lastinfo})" for n in names)
+            msg = f" ({self._messages[-1]})" if self._messages else ""
             raise SimulationDiverged(f"MuJoCo simulation diverged at {where}: "
-                                     f"{info or 'non-finite state'}; try a smaller timestep or check the model")
+                                     f"{info or 'non-finite state'}{msg}; try a smaller timestep or check the model")
 

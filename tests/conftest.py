@@ -1,0 +1,43 @@
+"""Shared fixtures. MuJoCo plants are costly to build only a little; identification runs are shared."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+class PropController:
+    """Plain proportional controller for plant tests (u = kp (r_k - y), saturated)."""
+
+    preview = 1
+    fallbacks = 0
+
+    def __init__(self, kp: float = 8.0, ts: float = 0.01, umax: float = 12.0):
+        self.kp, self.ts, self.umax = kp, ts, umax
+
+    def reset(self, y0=0.0, u0=0.0):
+        pass
+
+    def step(self, y, r):
+        return float(np.clip(self.kp * (r[0] - y), -self.umax, self.umax))
+
+
+class ConstantVoltage:
+    """Open-loop constant voltage."""
+
+    preview = 1
+    fallbacks = 0
+
+    def __init__(self, u: float, ts: float = 0.01):
+        self.u, self.ts = u, ts
+
+    def reset(self, y0=0.0, u0=0.0):
+        pass
+
+    def step(self, y, r):
+        return self.u
+
+
+@pytest.fixture(scope="session")
+def identification():
+    from wmr_sim.identify import identify
+    return identify()

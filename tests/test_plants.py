@@ -1,0 +1,159 @@
+"""Sensors, the linear plant, the closed-loop runner and their bad inputs."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import ConstantVoltage, PropController
+from wmr_sim.errors import ConfigError, InputError, ModelError, SimulationDiverged
+from wmr_sim.loop import control_substeps, run_closed_loop
+from wmr_sim.params import DEFAULT, OdometerParams
+from wmr_sim.plants import LinearPlant, MujocoPlant
+from wmr_sim.setpoints import ramp, step
+
+# One odometer count in wheel angle: 2 pi / 1440 * r_odo / r_wheel, r_odo = 1440 * 0.082 mm / (2 pi).
+COUNT_RAD = 2 * math.pi / 1440 * (1440 * 0.082e-3 / (2 * math.pi)) / 0.05   # = 0.082e-3 / 0.05
+
+
+@pytest.mark.parametrize("u", [3.0, -3.0])
+def test_counts_are_signed_integers_at_1440_per_rev(u):
+    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(u), ConstantVoltage(u)], np.zeros(101))
+    assert tr.counts.dtype.kind == "i"
+    assert np.sign(tr.counts[-1, 0]) == np.sign(u) and np.sign(tr.counts[-1, 1]) == np.sign(u)
+    # Monotone in the direction of travel.
+    assert np.all(np.sign(u) * np.diff(tr.counts[:, 0]) >= 0)
+    # Output = counts * one count of wheel angle; one count = 1.64e-3 rad.
+    assert COUNT_RAD == pytest.approx(1.64e-3, abs=1e-5)
+    assert np.allclose(tr.y, tr.counts * COUNT_RAD)
+    # The estimate follows the true wheel angle (no slip at 3 V) to within two counts.
+    assert np.max(np.abs(tr.y - tr.theta)) < 2 * COUNT_RAD
+    # And the robot moved forward for u > 0 (x) by wheel radius * angle.
+    assert tr.pose[-1, 0] == pytest.approx(0.05 * tr.theta[-1, 0], rel=0.02)
+
+
+def test_odometer_noise_is_seeded_and_reproducible():
+    p = DEFAULT.with_(odometer=OdometerParams(noise_std_counts=2.0))
+    run = lambda seed: run_closed_loop(  # noqa: E731
+        MujocoPlant(p, rng=np.random.default_rng(seed)), [PropController(), PropController()], step(1.0, 0.2, 1.0))
+    a, b, c = run(7), run(7), run(8)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.theta, b.theta)
+    assert not np.array_equal(a.counts, c.counts)
+
+
+def test_runs_are_bit_identical():
+    a = run_closed_loop(MujocoPlant(), [PropController(), PropController()], step(1.0, 0.2, 1.0))
+    b = run_closed_loop(MujocoPlant(), [PropController(), PropController()], step(1.0, 0.2, 1.0))
+    for name in ("y", "theta", "voltage", "current", "omega", "energy", "pose"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_linear_plant_step_matches_analytic_solution():
+    # G(s) = K / (s (tau s + 1)): theta(t) = K U (t - tau (1 - exp(-t / tau))) for a step U at t = 0.
+    K, tau, U = 1.715, 0.09, 2.0
+    for timestep in (0.01, 0.001):
+        tr = run_closed_loop(LinearPlant(timestep=timestep), [ConstantVoltage(U), ConstantVoltage(U)],
+                             np.zeros(201))
+        t = tr.t
+        expected = K * U * (t - tau * (1 - np.exp(-t / tau)))
+        assert np.allclose(tr.theta[:, 0], expected, rtol=1e-9, atol=1e-12)
+        assert np.allclose(tr.omega[:, 0], K * U * (1 - np.exp(-t / tau)), rtol=1e-9, atol=1e-12)
+        assert tr.meta["friction_ff"] == 0.0                     # no friction feedforward on the linear plant
+        assert np.all(tr.voltage == U)
+
+
+def test_reference_preview_is_the_next_na_samples_held_at_the_end():
+    seen = []
+
+    class Spy(ConstantVoltage):
+        preview = 4
+
+        def step(self, y, r):
+            seen.append(np.array(r))
+            return 0.0
+
+    r = np.arange(6, dtype=float)
+    run_closed_loop(LinearPlant(), [Spy(0.0), Spy(0.0)], r)
+    left = seen[0::2]
+    assert np.array_equal(left[0], [0, 1, 2, 3])
+    assert np.array_equal(left[4], [4, 5, 5, 5])             # Eq. (38): held at the last value
+    assert np.array_equal(left[5], [5, 5, 5, 5])
+
+
+def test_friction_feedforward_sign():
+    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(2.0), ConstantVoltage(-2.0)], np.zeros(50))
+    assert tr.voltage[0, 0] == pytest.approx(2.66) and tr.voltage[0, 1] == pytest.approx(-2.66)
+    assert np.allclose(tr.voltage[10:, 0], 2.66) and np.allclose(tr.voltage[10:, 1], -2.66)
+
+
+def test_voltage_is_limited_to_12V():
+    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(30.0), ConstantVoltage(-30.0)], np.zeros(20))
+    assert np.all(np.abs(tr.voltage) <= 12.0)
+
+
+def test_control_period_must_be_a_whole_multiple_of_the_timestep():
+    assert control_substeps(0.01, 0.001) == 10
+    assert control_substeps(0.01, 0.0005) == 20
+    with pytest.raises(ConfigError, match="not a whole multiple"):
+        control_substeps(0.0105, 0.001)
+    with pytest.raises(ConfigError, match="not a whole multiple"):
+        run_closed_loop(MujocoPlant(timestep=0.003), [PropController(), PropController()], np.zeros(10))
+    with pytest.raises(ConfigError, match="control period"):
+        control_substeps(float("nan"), 0.001)
+
+
+def test_non_finite_controller_output_never_reaches_the_motor():
+    plant = MujocoPlant()
+    with pytest.raises(InputError, match="finite"):
+        run_closed_loop(plant, [ConstantVoltage(float("nan")), ConstantVoltage(0.0)], np.zeros(10))
+    assert plant.callback.voltage == [0.0, 0.0]
+
+
+def test_bad_reference_is_refused():
+    with pytest.raises(ConfigError, match="reference"):
+        run_closed_loop(LinearPlant(), [PropController(), PropController()], np.array([0.0, np.inf]))
+    with pytest.raises(ConfigError, match="reference"):
+        run_closed_loop(LinearPlant(), [PropController(), PropController()], np.zeros((4, 3)))
+
+
+def test_missing_and_malformed_models(tmp_path):
+    with pytest.raises(ModelError, match="not found"):
+        MujocoPlant(path=tmp_path / "nope.xml")
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody><body name='x'></worldbody></mujoco>")
+    with pytest.raises(ModelError, match="parsed"):
+        MujocoPlant(path=bad)
+    incomplete = tmp_path / "incomplete.xml"
+    incomplete.write_text("<mujoco><worldbody><body name='frame'><freejoint name='root'/>"
+                          "<geom size='0.1'/></body></worldbody></mujoco>")
+    with pytest.raises(ModelError, match="missing required element.*left_wheel"):
+        MujocoPlant(path=incomplete)
+
+
+def test_divergence_raises_instead_of_silent_reset():
+    def featherweight_wheels(spec):
+        for n in ("left_wheel", "right_wheel"):
+            spec.joint(n).armature = 0.0
+            b = spec.body(n)
+            b.mass = 1e-6
+            b.inertia = [1e-12, 1e-12, 1e-12]
+
+    class BangBang(ConstantVoltage):
+        def step(self, y, r):
+            return 12.0 if int(r[0]) % 2 else -12.0
+
+    plant = MujocoPlant(timestep=0.05, edit=featherweight_wheels, settle=0.0)
+    with pytest.raises(SimulationDiverged, match="BADQACC"):
+        run_closed_loop(plant, [BangBang(0.0, ts=0.05), BangBang(0.0, ts=0.05)], np.arange(100) // 3, control_period=0.05)
+
+
+def test_setpoint_generators():
+    r = step(1.0, 1.0, 4.0)
+    assert len(r) == 401 and r[99] == 0.0 and r[100] == 1.0
+    q = ramp(2.0, 1.0, 3.0, amplitude=1.0)
+    assert q[100] == 0.0 and q[125] == pytest.approx(0.5) and q[-1] == 1.0
+    with pytest.raises(ConfigError, match="t0"):
+        step(1.0, 10.0, 4.0)
+    with pytest.raises(ConfigError, match="amplitude"):
+        step(float("nan"))
