@@ -1,0 +1,251 @@
+"""LQ-MPC (Eqs. 25-47) against DARE/batch least-squares references, the MCAS, scipy QPs and Table 4."""
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+from scipy.optimize import minimize
+
+from controllers import LQMPC, TuningError, build, discretise, mcas, steady_state_map
+from wmr_sim.loop import run_closed_loop
+from wmr_sim.metrics import step_metrics
+from wmr_sim.plants import LinearPlant
+
+TS, R = 0.01, 0.045
+MODEL = discretise()
+A, B, C = MODEL.A, MODEL.B, MODEL.C
+Q = C.T @ C
+P_DARE = solve_discrete_are(A, B, Q, np.array([[R]]))
+K_DARE = np.linalg.solve(R + B.T @ P_DARE @ B, B.T @ P_DARE @ A).ravel()
+
+
+@pytest.fixture(scope="session")
+def lq40():
+    """Constrained LQ-MPC with n_c = 40 (MCAS computed once per session; also cached in-process)."""
+    return LQMPC(nc=40, na=18, constrained=True)
+
+
+def step_reference(amp=1.0, t0=1.0, T=4.0):
+    n = int(round(T / TS)) + 1
+    t = np.arange(n) * TS
+    return t, np.where(t >= t0 - 1e-9, amp, 0.0)
+
+
+def set_state(c, x0):
+    c.reset()
+    c._x = [float(v) for v in x0]
+
+
+def test_steady_state_map_integrator():
+    Kxr, Kur = steady_state_map(A, B, C)
+    # angle state at the target, at rest, no voltage: the plant integrates
+    np.testing.assert_allclose(Kxr, [1.0, 0.0], atol=1e-12)
+    assert Kur == 0.0
+    M = np.block([[C, np.zeros((1, 1))], [A - np.eye(2), B]])
+    np.testing.assert_allclose(M @ np.concatenate([Kxr, [Kur]]), [1, 0, 0], atol=1e-12)   # Eq. (32)
+
+
+@pytest.mark.parametrize("nc", [1, 40])
+def test_na0_equals_lqr(nc):
+    rng = np.random.default_rng(nc)
+    c = LQMPC(nc=nc, na=0, r=R, umax=1e6)
+    np.testing.assert_allclose(c.K, K_DARE, rtol=1e-9)
+    for _ in range(10):
+        x0 = rng.standard_normal(2) * [1, 5]
+        d, r = rng.standard_normal(), rng.standard_normal()
+        set_state(c, x0)
+        u = c.step(x0[0] + d, [r])
+        xs = np.array([r - d, 0.0])
+        assert u == pytest.approx(float(-K_DARE @ (x0 - xs)), abs=1e-9)
+
+
+def batch_optimum(x0, d, rprev, N=140):
+    """First move of min sum_{i=1}^{N-1} (C x_i + d - r_i)^2 + R u_{i-1}^2 + terminal DARE cost (no constraints)."""
+    na = len(rprev) - 1
+    n = 2
+    Phi = np.zeros((N * n, n))
+    G = np.zeros((N * n, N))
+    Ai = np.eye(n)
+    AkB = [B.ravel()]                                        # A^k B
+    for _ in range(N):
+        AkB.append(A @ AkB[-1])
+    for i in range(N):
+        Ai = A @ Ai
+        Phi[i * n:(i + 1) * n] = Ai
+        for j in range(i + 1):
+            G[i * n:(i + 1) * n, j] = AkB[i - j]
+    r = np.array([rprev[min(i, na)] for i in range(1, N + 1)])
+    rows, rhs = [], []
+    for i in range(N - 1):                                   # stages x_1 .. x_{N-1}
+        rows.append(C @ G[i * n:(i + 1) * n])
+        rhs.append(r[i] - d - (C @ Phi[i * n:(i + 1) * n] @ x0).item())
+    L = np.linalg.cholesky(P_DARE)                            # terminal (x_N - xs)' P (x_N - xs)
+    xs = np.array([rprev[-1] - d, 0.0])
+    GN, PhiN = G[(N - 1) * n:], Phi[(N - 1) * n:]
+    rows.append(L.T @ GN)
+    rhs.extend(list(L.T @ (xs - PhiN @ x0)))
+    Mrows = np.vstack([np.atleast_2d(rw) for rw in rows] + [math.sqrt(R) * np.eye(N)])
+    b = np.concatenate([np.array(rhs), np.zeros(N)])
+    return np.linalg.lstsq(Mrows, b, rcond=None)[0][0]
+
+
+@pytest.mark.parametrize("nc", [18, 25])
+def test_unconstrained_preview_equals_batch_optimum(nc):
+    """With n_c >= n_a the dual-mode law is the exact infinite-horizon optimum (Eqs. 43-45)."""
+    rng = np.random.default_rng(nc)
+    c = LQMPC(nc=nc, na=18, r=R, umax=1e6)
+    for _ in range(5):
+        x0 = rng.standard_normal(2)
+        d = 0.3 * rng.standard_normal()
+        rprev = np.cumsum(rng.standard_normal(19))
+        set_state(c, x0)
+        u = c.step(x0[0] + d, rprev)
+        assert u == pytest.approx(batch_optimum(x0, d, rprev), abs=1e-7)
+
+
+def test_nc1_is_suboptimal_but_close():
+    """Paper's n_c = 1: S_xc ~ 0 makes one move nearly optimal for a step preview (section 6.2)."""
+    c1, c18 = LQMPC(nc=1), LQMPC(nc=18)
+    rprev = np.r_[np.zeros(10), np.ones(9)]
+    for c in (c1, c18):
+        c.reset()
+    assert c1.step(0.0, rprev) == pytest.approx(c18.step(0.0, rprev), abs=0.05)
+
+
+def test_mcas_rows_and_invariance(lq40):
+    mc = lq40.mcas
+    F, t = mc["F"], mc["t"]
+    nz = 2 + 40 + 17
+    assert F.shape[1] == nz and len(t) == F.shape[0] and F.shape[0] % 2 == 0
+    print(f"\nMCAS n_c=40: {F.shape[0]} rows of t (paper: 274), Gilbert-Tan steps {mc['steps']}")
+    Psi, KZ = lq40.design["Psi"], lq40.design["KZ"]
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        v = rng.standard_normal(nz) * np.r_[1, 10, 5 * np.ones(40), np.ones(17)]
+        Fv = F @ v
+        alpha = np.min(t[Fv > 0] / Fv[Fv > 0])
+        for scale, inside in ((0.999, True), (1.001, False)):
+            Z = scale * alpha * v
+            u = []
+            for _j in range(mc["steps"] + 200):
+                u.append(KZ @ Z)
+                Z = Psi @ Z
+            worst = np.max(np.abs(u))
+            if inside:
+                assert worst <= 12.0 * (1 + 1e-7)     # admissible for all future samples
+            else:
+                assert worst > 12.0                    # maximal: just outside, some future input violates
+
+
+def closed_loop_prediction_cost(x0, d, rprev, cvec, K, steps=250):
+    """Explicit dual-mode prediction (Eqs. 27-28, 37) in the original coordinates."""
+    na = len(rprev) - 1
+    x = np.array(x0, float)
+    J, us = 0.0, []
+    for j in range(steps):
+        r1 = rprev[min(j + 1, na)]
+        xs = np.array([r1 - d, 0.0])
+        u = float(-K @ (x - xs)) + (cvec[j] if j < len(cvec) else 0.0)
+        x = A @ x + B.ravel() * u
+        J += (x[0] + d - r1) ** 2 + R * u * u
+        us.append(u)
+    return J, np.array(us)
+
+
+def test_constrained_equals_scipy_on_random_instances():
+    nc = 6
+    c = LQMPC(nc=nc, na=18, constrained=True)
+    rng = np.random.default_rng(5)
+    checked = active = 0
+    for _ in range(30):
+        x0 = np.array([rng.uniform(-1, 1), rng.uniform(-5, 5)])
+        d = rng.uniform(-0.2, 0.2)
+        rprev = np.r_[np.zeros(rng.integers(1, 19)), np.full(19, rng.uniform(-5, 5))][:19]
+        set_state(c, x0)
+        fb = c.fallbacks
+        u = c.step(x0[0] + d, rprev)
+        assert abs(u) <= 12.0
+        if c.fallbacks > fb:
+            continue          # outside the MCAS: infeasible QP, fallback (tested separately)
+        cons = {"type": "ineq", "fun": lambda cv: 12.0 - np.abs(closed_loop_prediction_cost(x0, d, rprev, cv, K_DARE, 120)[1])}
+        best = None
+        for c0 in (np.zeros(nc), rng.standard_normal(nc)):
+            res = minimize(lambda cv: closed_loop_prediction_cost(x0, d, rprev, cv, K_DARE)[0], c0,
+                           constraints=[cons], method="SLSQP", options={"ftol": 1e-12, "maxiter": 300})
+            if res.success and (best is None or res.fun < best.fun):
+                best = res
+        assert best is not None
+        _, us = closed_loop_prediction_cost(x0, d, rprev, best.x, K_DARE)
+        assert u == pytest.approx(us[0], abs=1e-4)
+        checked += 1
+        active += abs(abs(u) - 12.0) < 1e-6 or np.max(np.abs(us)) > 12.0 - 1e-4
+    assert checked >= 10 and active >= 3
+    assert c.max_violation <= 1e-9
+
+
+def test_table4_lqmpc_linear_model():
+    t, r = step_reference()
+    trp = run_closed_loop(LinearPlant(), [build("pid", {}), build("pid", {})], r)
+    tr = run_closed_loop(LinearPlant(), [build("lqmpc", {}), build("lqmpc", {})], r)
+    m = step_metrics(tr.t, tr.ref[:, 0], tr.y[:, 0], tr.u[:, 0], 1.0)
+    benefit = 100 * (1 - m["max_abs_input_v"] / np.max(np.abs(trp.u[:, 0])))
+    assert abs(m["rise_time_s"] - 0.34) <= 0.05, m
+    assert abs(m["max_abs_input_v"] - 2.44) <= 0.244, m
+    assert m["overshoot_pct"] <= 1.0, m
+    assert abs(benefit - 80) <= 5, benefit
+    assert abs(m["settling_time_s"] - 0.41) <= 0.07, m
+    assert abs(m["final_error_rad"]) < 1e-6
+
+
+def test_constrained_equals_saturation_when_bounds_inactive(lq40):
+    t, r = step_reference()
+    tr = run_closed_loop(LinearPlant(), [build("lqmpc", {}), build("lqmpc", {})], r)
+    lq40b = LQMPC(nc=40, na=18, constrained=True)
+    trc = run_closed_loop(LinearPlant(), [lq40, lq40b], r)
+    # n_c = 40 unconstrained equals n_c = 1 up to the tiny S_xc (paper section 6.2)
+    np.testing.assert_allclose(trc.u, tr.u, atol=0.05)
+    assert lq40.fallbacks == 0
+
+
+def test_large_step_fallback_and_saturation_mode(lq40):
+    t, r = step_reference(amp=30.0, T=5.0)
+    lq40b = LQMPC(nc=40, na=18, constrained=True)
+    tr = run_closed_loop(LinearPlant(), [lq40, lq40b], r)
+    assert lq40.fallbacks > 0          # far from the target the state is outside the MCAS
+    assert np.all(np.isfinite(tr.u)) and np.max(np.abs(tr.u)) <= 12.0
+    assert abs(tr.y[-1, 0] - 30.0) < 0.01
+    sat = [build("lqmpc", {"constrained": "false"}) for _ in range(2)]
+    tr2 = run_closed_loop(LinearPlant(), sat, r)
+    assert np.max(np.abs(tr2.u)) == 12.0 and sat[0].fallbacks == 0
+    assert abs(tr2.y[-1, 0] - 30.0) < 0.01
+
+
+def test_fallback_on_solver_failure(monkeypatch):
+    c = LQMPC(nc=6, constrained=True)
+    monkeypatch.setattr(c._qp, "solve", lambda f, lo, up: (np.full(6, np.nan), False))
+    c.reset()
+    us = [c.step(0.0, np.ones(19) * 0.5) for _ in range(5)]
+    assert c.fallbacks == 5 and all(math.isfinite(u) and abs(u) <= 12 for u in us)
+
+
+def test_mcas_cached():
+    from controllers.lqmpc import _mcas_cached
+    LQMPC(nc=3, constrained=True)
+    hits = _mcas_cached.cache_info().hits
+    LQMPC(nc=3, constrained=True)
+    assert _mcas_cached.cache_info().hits == hits + 1
+
+
+@pytest.mark.parametrize("bad,match", [({"r": 0}, "r"), ({"r": -1}, "r"), ({"r": float("nan")}, "r"), ({"nc": 0}, "nc"),
+                                       ({"na": -1}, "na"), ({"na": "x"}, "na"), ({"umax": 0}, "umax"),
+                                       ({"R": 1}, "unknown parameter"), ({"constrained": 2}, "constrained")])
+def test_invalid_tuning(bad, match):
+    with pytest.raises(TuningError, match=match):
+        build("lqmpc", bad)
+
+
+def test_params():
+    c = build("lqmpc", {"r": "0.1", "nc": "3", "na": "5", "constrained": "true"})
+    p = c.params
+    assert (p["r"], p["nc"], p["na"], p["constrained"], p["umax"]) == (0.1, 3, 5, True, 12.0)
+    assert p["mcas_rows"] == c.mcas["F"].shape[0] and c.preview == 6
