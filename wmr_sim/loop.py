@@ -74,6 +74,11 @@ class Trace:
     step_us: np.ndarray
     fallbacks: np.ndarray
     meta: dict = field(default_factory=dict)
+    #: (N, nbody, 3) world positions and (N, nbody, 4) quaternions (w x y z) of the bodies,
+    #: recorded only with ``record_bodies=True`` (MuJoCo plant), for 3D replays.
+    body_pos: np.ndarray | None = None
+    body_quat: np.ndarray | None = None
+    body_names: tuple = ()
 
     @property
     def ts(self) -> float:
@@ -117,7 +122,8 @@ def control_substeps(control_period: float, timestep: float) -> int:
 
 
 def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = 0.01,
-                    friction_ff: float | None = None, reset: bool = True) -> Trace:
+                    friction_ff: float | None = None, reset: bool = True,
+                    record_bodies: bool = False) -> Trace:
     """Run ``controllers`` (one per wheel) against ``plant`` over the ``reference`` samples.
 
     Parameters
@@ -136,6 +142,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
         (0.66 V on MuJoCo, 0 on the linear plant).
     reset : bool
         Reset the plant and the controllers first (default True).
+    record_bodies : bool
+        Also record the world pose of every body at each sample (for 3D recordings).
 
     Returns
     -------
@@ -169,7 +177,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     rr = np.ascontiguousarray(ref_ext[:, 1])
     pl, pr = int(controllers[0].preview), int(controllers[1].preview)
     cl, cr = controllers
-    out = Sample(n)
+    names = plant.body_names if record_bodies else ()
+    out = Sample(n, len(names))
     u = np.zeros((n, 2))
     volt = np.zeros((n, 2))
     step_ns = np.zeros(n, dtype=np.int64)
@@ -184,6 +193,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     with plant.session():
         for k in range(n):
             plant.sample(out, k)
+            if names:
+                plant.sample_bodies(out, k)
             t0 = clock()
             ul = cl.step(y[k, 0], rl[k:k + pl])
             ur = cr.step(y[k, 1], rr[k:k + pr])
@@ -212,4 +223,5 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
         fallbacks=np.array([getattr(c, "fallbacks", 0) for c in controllers]),
         meta={"plant": plant.name, "control_period": control_period, "friction_ff": ff,
               "timestep": plant.timestep},
+        body_pos=out.body_pos, body_quat=out.body_quat, body_names=names,
     )

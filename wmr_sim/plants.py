@@ -40,7 +40,11 @@ class Sample:
     U i dt), ``pose`` frame x [m], y [m], yaw [rad].
     """
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, nbody: int = 0):
+        #: World poses of the bodies (only when the run records them): positions (N, nbody, 3)
+        #: and quaternions w x y z (N, nbody, 4); body 0 is the world.
+        self.body_pos = np.zeros((n, nbody, 3)) if nbody else None
+        self.body_quat = np.zeros((n, nbody, 4)) if nbody else None
         self.y = np.zeros((n, 2))
         self.counts = np.zeros((n, 2), dtype=np.int64)
         self.theta = np.zeros((n, 2))
@@ -87,6 +91,12 @@ class Plant(ABC):
     def session(self):
         """Context manager around a run (the MuJoCo plant installs its callback there)."""
         return contextlib.nullcontext()
+
+    #: Names of the bodies whose poses :meth:`sample_bodies` records (none on the linear plant).
+    body_names: tuple[str, ...] = ()
+
+    def sample_bodies(self, out: Sample, k: int) -> None:
+        """Write the world poses of the bodies into row ``k`` of ``out`` (MuJoCo plant only)."""
 
 
 class LinearPlant(Plant):
@@ -329,6 +339,15 @@ class MujocoPlant(Plant):
         out.pose[k, 1] = qpos[r + 1]
         qw, qx, qy, qz = qpos[r + 3], qpos[r + 4], qpos[r + 5], qpos[r + 6]
         out.pose[k, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        m = self.model
+        return tuple(m.body(i).name for i in range(m.nbody))
+
+    def sample_bodies(self, out: Sample, k: int) -> None:
+        out.body_pos[k] = self.data.xpos
+        out.body_quat[k] = self.data.xquat
 
     # -- helpers ---------------------------------------------------------------------------
     def _check(self, where: str) -> None:
