@@ -80,7 +80,7 @@ class DenseQP:
             Afull = np.vstack([np.eye(self.n)[: self.nb], A])
             self._o = osqp.OSQP()
             self._o.setup(sp.csc_matrix(np.triu(H)), f0, sp.csc_matrix(Afull), lo, up, verbose=False,
-                          warm_starting=True, polishing=True, eps_abs=1e-9, eps_rel=1e-9,
+                          warm_starting=True, polishing=False, eps_abs=1e-9, eps_rel=1e-9,
                           max_iter=20000, check_termination=5)
 
     def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray):

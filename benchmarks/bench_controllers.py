@@ -1,0 +1,190 @@
+"""Per-step compute time of the controllers, side by side with python-control's MPC.
+
+Not a timed test: run it by hand on a quiet machine::
+
+    /work/venv/bin/python benchmarks/bench_controllers.py [--no-docs] [--reps 3]
+
+Scenario: the paper's GPC problem (n_y = 28, |u| <= 12 V, lambda = 1) on the
+discretised linear model (Eq. 5, Ts = 0.01 s), a 30 rad step at t0 = 0.2 s,
+3 s of closed loop (300 samples: the bounds are active for about 1.5 s of it).
+Every controller is run in closed loop and ``ctrl.step`` alone is timed with
+``time.perf_counter_ns`` (garbage collector off); the table gives the median
+and the 90th percentile over all samples of ``--reps`` runs, the largest bound
+violation of a raw QP solution (before the final safety clip) and the
+fallbacks. The constrained LQ-MPC is also run on a 6 rad step, where its QP
+is feasible from the first sample with the bound active (at 30 rad the state is
+outside the MCAS for the first samples and the fallback runs).
+
+python-control: ``control.optimal.solve_ocp`` on the same problem (augmented
+state [x; u_{k-1}], input Delta u, 28 free moves, |u_{k-1} + Delta u| <= 12
+as a linear constraint, SLSQP, warm started from the shifted previous
+solution), receding horizon over the first 25 samples of the step from the
+states of our constrained GPC with n_u = 28 (n_a = 0, so both see the same
+constant reference); the first moves are compared.
+
+The measured table is printed and written into docs/controllers.md between
+the BENCH markers (``--no-docs`` to skip).
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import platform
+import re
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import control as ct  # noqa: E402
+import control.optimal as opt  # noqa: E402
+import scipy.optimize as so  # noqa: E402
+
+from controllers import build, discretise  # noqa: E402
+
+TS = 0.01
+DOCS = os.path.join(os.path.dirname(__file__), "..", "docs", "controllers.md")
+
+
+def reference(amp: float, t0: float = 0.2, T: float = 3.0) -> np.ndarray:
+    n = int(round(T / TS))
+    t = np.arange(n) * TS
+    return np.where(t >= t0 - 1e-9, amp, 0.0)
+
+
+def run_timed(name: str, params: dict, amp: float, reps: int):
+    """Closed loop on the discrete linear model; returns per-step times [us] and the controller."""
+    model = discretise()
+    A, B, C = model.A, model.B.ravel(), model.C.ravel()
+    r = reference(amp)
+    n = len(r)
+    times = []
+    ctrl = None
+    for _ in range(reps):
+        ctrl = build(name, params)
+        p = ctrl.preview
+        rp = np.concatenate([r, np.full(p, r[-1])])
+        previews = [rp[k:k + p].copy() for k in range(n)]
+        ctrl.reset(0.0, 0.0)
+        x0, x1 = 0.0, 0.0
+        gc.disable()
+        try:
+            for k in range(n):
+                y = C[0] * x0 + C[1] * x1
+                pv = previews[k]
+                t_a = time.perf_counter_ns()
+                u = ctrl.step(y, pv)
+                t_b = time.perf_counter_ns()
+                times.append((t_b - t_a) / 1000.0)
+                x0, x1 = A[0, 0] * x0 + A[0, 1] * x1 + B[0] * u, A[1, 0] * x0 + A[1, 1] * x1 + B[1] * u
+        finally:
+            gc.enable()
+    return np.array(times), ctrl
+
+
+def python_control_mpc(nsamples: int = 25, amp: float = 30.0):
+    """Receding-horizon solve_ocp on the GPC problem, checked against our GPC with n_u = n_y = 28."""
+    model = discretise()
+    A, B, C = model.A, model.B, model.C
+    ny, lam = 28, 1.0
+    Aa = np.block([[A, B], [np.zeros((1, 2)), np.eye(1)]])
+    Ba = np.vstack([B, [[1.0]]])
+    Ca = np.hstack([C, [[0.0]]])
+    sys_a = ct.ss(Aa, Ba, Ca, 0, dt=TS)
+    xd = np.array([amp, 0.0, 0.0])
+    Qx = Ca.T @ Ca
+    cost = opt.quadratic_cost(sys_a, Qx, np.array([[lam]]), x0=xd, u0=np.zeros(1))
+    term = opt.quadratic_cost(sys_a, Qx, None, x0=xd)
+    cons = [(so.LinearConstraint, np.array([[0.0, 0.0, 1.0, 1.0]]), -12.0, 12.0)]
+    tp = np.arange(ny + 1) * TS
+    ours = build("gpc", {"ny": ny, "nu": ny, "na": 0, "lam": lam, "constrained": True})
+    ours.reset()
+    x = np.zeros(2)
+    u_prev = 0.0
+    guess = None
+    t_pc, du = [], []
+    for _k in range(nsamples):
+        y = float((C @ x)[0])
+        xa = np.array([x[0], x[1], u_prev])
+        t_a = time.perf_counter()
+        res = opt.solve_ocp(sys_a, tp, xa, cost, cons, terminal_cost=term, initial_guess=guess,
+                            print_summary=False)
+        t_pc.append((time.perf_counter() - t_a) * 1e6)
+        u_pc = u_prev + float(np.atleast_1d(res.inputs)[0])
+        u = ours.step(y, np.array([amp]))
+        du.append(abs(u - u_pc))
+        inp = np.atleast_2d(res.inputs)
+        guess = np.hstack([inp[:, 1:], inp[:, -1:]])
+        x = A @ x + B[:, 0] * u
+        u_prev = u
+    return np.array(t_pc), np.array(du)
+
+
+CONFIGS = [
+    # label, name, params, step amplitude, goal (median us)
+    ("PID (anti-windup)", "pid", {}, 30.0, 10.0),
+    ("GPC n_u=1, saturation only", "gpc", {}, 30.0, 10.0),
+    ("LQ-MPC n_c=1, saturation only", "lqmpc", {}, 30.0, 10.0),
+    ("GPC n_u=1 constrained (clip)", "gpc", {"constrained": True}, 30.0, 5.0),
+    ("GPC n_u=5 constrained, DAQP", "gpc", {"constrained": True, "nu": 5}, 30.0, 15.0),
+    ("GPC n_u=28 constrained, DAQP", "gpc", {"constrained": True, "nu": 28}, 30.0, 30.0),
+    ("GPC n_u=5 constrained, OSQP", "gpc", {"constrained": True, "nu": 5, "solver": "osqp"}, 30.0, None),
+    ("GPC n_u=28 constrained, OSQP", "gpc", {"constrained": True, "nu": 28, "solver": "osqp"}, 30.0, None),
+    ("LQ-MPC n_c=40 + MCAS, DAQP (6 rad)", "lqmpc", {"constrained": True, "nc": 40}, 6.0, 150.0),
+    ("LQ-MPC n_c=40 + MCAS, DAQP", "lqmpc", {"constrained": True, "nc": 40}, 30.0, 150.0),
+    ("LQ-MPC n_c=40 + MCAS, OSQP (6 rad)", "lqmpc", {"constrained": True, "nc": 40, "solver": "osqp"}, 6.0, None),
+]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--no-docs", action="store_true")
+    args = ap.parse_args(argv)
+
+    rows = []
+    for label, name, params, amp, goal in CONFIGS:
+        build(name, params)                       # warm caches (MCAS) outside the timing
+        t, ctrl = run_timed(name, params, amp, args.reps)
+        viol = getattr(ctrl, "max_violation", 0.0)
+        rows.append((label, amp, np.median(t), np.percentile(t, 90), viol, ctrl.fallbacks, goal))
+        print(f"{label:40s} {np.median(t):8.2f} us", flush=True)
+    t_pc, du = python_control_mpc()
+    med_pc = float(np.median(t_pc))
+    ours28 = next(r for r in rows if r[0].startswith("GPC n_u=28 constrained, DAQP"))[2]
+
+    lines = [
+        f"Measured {time.strftime('%Y-%m-%d')} on {platform.machine()}, Python {platform.python_version()}, "
+        f"numpy {np.__version__}, control {ct.__version__}; {args.reps} x 300 samples per row "
+        f"(2 shared cores: rerun for your machine).",
+        "",
+        "| controller | step [rad] | median [us] | p90 [us] | goal (median) | max raw bound violation [V] | fallbacks (last run) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, amp, med, p90, viol, fb, goal in rows:
+        g = "-" if goal is None else (f"<= {goal:g} us " + ("met" if med <= goal else "**missed**"))
+        lines.append(f"| {label} | {amp:g} | {med:.2f} | {p90:.2f} | {g} | {max(viol, 0.0):.1e} | {fb} |")
+    lines.append(f"| python-control solve_ocp (SLSQP), n_y=n_u=28 | 30 | {med_pc:.0f} | "
+                 f"{np.percentile(t_pc, 90):.0f} | - | - | - |")
+    lines += [
+        "",
+        f"python-control / our constrained GPC at n_u = 28: **{med_pc / ours28:.0f}x** "
+        f"(goal >= 2000x: {'met' if med_pc / ours28 >= 2000 else 'missed'}); largest difference of the "
+        f"first moves over {len(du)} receding-horizon samples: {np.max(du):.1e} V.",
+    ]
+    table = "\n".join(lines)
+    print()
+    print(table)
+    if not args.no_docs and os.path.exists(DOCS):
+        text = open(DOCS).read()
+        new = re.sub(r"(<!-- BENCH:START -->\n).*?(\n<!-- BENCH:END -->)", lambda m: m.group(1) + table + m.group(2),
+                     text, flags=re.S)
+        open(DOCS, "w").write(new)
+        print(f"\nwritten to {os.path.normpath(DOCS)}")
+
+
+if __name__ == "__main__":
+    main()
