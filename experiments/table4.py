@@ -1,0 +1,134 @@
+"""Table 4 of the paper: PID, GPC and LQ-MPC on a 1 rad step, on the linear or the MuJoCo plant.
+
+Each controller runs with the paper's tuning (Table 3; GPC n_y 28, n_u 1, n_a 18,
+lambda 1; LQ-MPC R 0.045, n_c 1, n_a 18) on both wheels, set point 1 rad at
+t0 = 1 s, 4 s in all, 100 Hz. Metrics (wmr_sim.metrics): rise time 10-90 %,
+settling time into a 5 % band measured from the 10 % crossing (the convention
+that reproduces the paper's settling times), overshoot, max |u| of the
+controller output, input benefit 1 - max|u| / max|u_PID|, input energy
+integral of u^2 dt and its benefit against PID; on MuJoCo also the electrical
+energy integral of U i dt (terminal voltage, friction feedforward included)
+and its benefit, the final error in odometer counts, the peak terminal
+voltage and the RMS difference to the linear plant's output.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import controllers
+from wmr_sim import setpoints
+from wmr_sim.loop import Trace, run_closed_loop
+from wmr_sim.metrics import step_metrics
+from wmr_sim.plants import LinearPlant, MujocoPlant
+
+from .paper import CONTROLLER_LABELS, TABLE4
+
+__all__ = ["CONTROLLERS", "step_trace", "table4", "format_table4"]
+
+CONTROLLERS = ("pid", "gpc", "lqmpc")
+STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
+
+
+def make_plant(plant: str, timestep: float | None = None):
+    """A fresh plant by name ("linear" or "mujoco")."""
+    if plant == "linear":
+        return LinearPlant()
+    return MujocoPlant(timestep=timestep)
+
+
+def step_trace(controller: str, plant, params: dict | None = None, amplitude: float = 1.0,
+               t0: float = 1.0, duration: float = 4.0, **run_kw) -> Trace:
+    """Closed-loop step response of ``controller`` (paper tuning unless ``params``) on ``plant``."""
+    ctrls = [controllers.build(controller, params), controllers.build(controller, params)]
+    r = setpoints.step(amplitude, t0, duration)
+    return run_closed_loop(plant, ctrls, r, **run_kw)
+
+
+def _row(tr: Trace, t0: float) -> dict:
+    m = step_metrics(tr.t, tr.ref[:, 0], tr.y[:, 0], tr.u[:, 0], t0)
+    m["input_energy_v2s"] = float(m["input_energy_v2s"])
+    return m
+
+
+def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False) -> dict:
+    """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
+
+    On MuJoCo the linear plant is run too, for the RMS output difference
+    ("almost identical" responses, paper sections 4-6).
+    """
+    if plant not in ("linear", "mujoco"):
+        from wmr_sim.errors import ConfigError
+        raise ConfigError(f"plant: expected 'linear' or 'mujoco', got {plant!r}")
+    t0 = STEP["t0"]
+    rows, traces = {}, {}
+    lin = LinearPlant()
+    mj = MujocoPlant(timestep=timestep) if plant == "mujoco" else None
+    for name in CONTROLLERS:
+        tr_lin = step_trace(name, lin, **STEP)
+        tr = step_trace(name, mj, **STEP) if mj is not None else tr_lin
+        row = _row(tr, t0)
+        row["right_wheel"] = step_metrics(tr.t, tr.ref[:, 1], tr.y[:, 1], tr.u[:, 1], t0)
+        row["fallbacks"] = int(tr.fallbacks.sum())
+        if mj is not None:
+            y_per_count = mj._y_per_count
+            row["final_error_counts"] = float(abs(tr.ref[-1, 0] - tr.y[-1, 0]) / y_per_count)
+            row["max_terminal_voltage_v"] = float(np.max(np.abs(tr.voltage[:, 0])))
+            row["electrical_energy_j"] = float(tr.energy[-1, 0])
+            row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
+            row["peak_slip_rad"] = float(np.max(np.abs(tr.theta[:, 0] - tr.y[:, 0])))
+        row["paper"] = TABLE4[name]
+        rows[name] = row
+        traces[name] = (tr, tr_lin)
+    pid = rows["pid"]
+    for name, row in rows.items():
+        row["input_benefit_pct"] = 100.0 * (1.0 - row["max_abs_input_v"] / pid["max_abs_input_v"])
+        row["input_energy_benefit_pct"] = 100.0 * (1.0 - row["input_energy_v2s"] / pid["input_energy_v2s"])
+        if "electrical_energy_j" in row:
+            row["electrical_energy_benefit_pct"] = 100.0 * (1.0 - row["electrical_energy_j"]
+                                                            / pid["electrical_energy_j"])
+    out = {
+        "plant": plant,
+        "timestep_s": (mj.timestep if mj is not None else lin.timestep),
+        "setpoint": {"kind": "step", "amplitude_rad": STEP["amplitude"], "t0_s": t0,
+                     "duration_s": STEP["duration"], "ts_s": 0.01},
+        "conventions": {"rise": "10-90 % of the step, interpolated crossings",
+                        "settling": "5 % band, measured from the 10 % crossing (reproduces the paper)",
+                        "max_input": "max |u| of the controller output (friction feedforward excluded)",
+                        "input_energy": "integral u^2 dt of the controller output",
+                        "electrical_energy": "integral U i dt at the motor terminals (MuJoCo only)"},
+        "params": {name: controllers.build(name).params for name in CONTROLLERS},
+        "rows": rows,
+    }
+    if with_traces:
+        out["_traces"] = traces
+    return out
+
+
+def format_table4(res: dict) -> str:
+    """Human-readable Table 4: this run beside the paper."""
+    lines = [f"Table 4 on the {res['plant']} plant (1 rad step at t0 = 1 s; paper values in brackets)",
+             f"{'':6} {'rise [s]':>14} {'settling [s]':>14} {'overshoot [%]':>14} {'max |u| [V]':>14} "
+             f"{'benefit [%]':>14} {'u^2 energy [%]':>15}"]
+
+    def cell(v, p, fmt):
+        ps = "ref." if p is None else format(p, fmt)
+        return f"{format(v, fmt)} ({ps})"
+
+    for name, row in res["rows"].items():
+        p = row["paper"]
+        ben = "ref." if name == "pid" else cell(row["input_benefit_pct"], p["input_benefit_pct"], ".0f")
+        eb = "ref." if name == "pid" else f"{row['input_energy_benefit_pct']:.0f}"
+        lines.append(f"{CONTROLLER_LABELS[name]:6} {cell(row['rise_time_s'], p['rise_time_s'], '.2f'):>14} "
+                     f"{cell(row['settling_time_s'], p['settling_time_s'], '.2f'):>14} "
+                     f"{cell(row['overshoot_pct'], p['overshoot_pct'], '.1f'):>14} "
+                     f"{cell(row['max_abs_input_v'], p['max_abs_input_v'], '.2f'):>14} {ben:>14} {eb:>15}")
+    if res["plant"] == "mujoco":
+        lines.append("")
+        lines.append(f"{'':6} {'final err [counts]':>19} {'peak terminal V':>16} {'electrical E [J]':>17} "
+                     f"{'E benefit [%]':>14} {'RMS vs linear [rad]':>20}")
+        for name, row in res["rows"].items():
+            eb = "ref." if name == "pid" else f"{row['electrical_energy_benefit_pct']:.0f}"
+            lines.append(f"{CONTROLLER_LABELS[name]:6} {row['final_error_counts']:19.1f} "
+                         f"{row['max_terminal_voltage_v']:16.2f} {row['electrical_energy_j']:17.3f} {eb:>14} "
+                         f"{row['rms_vs_linear_rad']:20.4f}")
+    return "\n".join(lines)
