@@ -109,3 +109,13 @@ def test_params_and_strings():
     with pytest.raises(TuningError, match="name"):
         build("pi", {})
     assert "mujoco" not in controllers.__dict__
+
+
+def test_controllers_package_imports_neither_mujoco_nor_wmr_sim():
+    import subprocess
+    import sys
+    code = ("import sys, controllers; controllers.build('lqmpc', {'constrained': True}); "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('mujoco', 'wmr_sim', 'rerun')]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stdout + res.stderr
