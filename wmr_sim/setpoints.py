@@ -14,9 +14,12 @@ import math
 
 import numpy as np
 
+from dataclasses import dataclass
+
 from .errors import ConfigError
 
-__all__ = ["time_grid", "step", "ramp"]
+__all__ = ["time_grid", "step", "ramp", "trapezoid_profile", "trapezoid", "Straight", "Turn", "Arc",
+           "Manoeuvre", "manoeuvre"]
 
 
 def _check(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -57,3 +60,162 @@ def ramp(slope: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float =
         a = _check("amplitude", amplitude)
         r = np.clip(r, -abs(a), abs(a))
     return r
+
+
+def trapezoid_profile(distance: float, v_max: float, a_max: float, ts: float = 0.01) -> np.ndarray:
+    """Position samples [same unit as ``distance``] of a trapezoidal velocity profile from 0 to ``distance``.
+
+    Accelerates at ``a_max`` to ``v_max``, cruises, decelerates at ``a_max``;
+    a triangular profile when ``distance`` is too short to reach ``v_max``.
+    The last sample is exactly ``distance``; sample 0 is 0.
+    """
+    d = _check("distance", distance)
+    v = _check("v_max", v_max, positive=True)
+    a = _check("a_max", a_max, positive=True)
+    ts = _check("ts", ts, positive=True)
+    L = abs(d)
+    if L == 0.0:
+        return np.zeros(1)
+    if L < v * v / a:                       # triangular: peak speed sqrt(a L)
+        v = math.sqrt(a * L)
+    t_acc = v / a
+    t_cruise = L / v - t_acc
+    total = 2 * t_acc + t_cruise
+    n = int(math.ceil(total / ts - 1e-9))
+    t = np.arange(n + 1) * ts
+    x = np.where(t < t_acc, 0.5 * a * t * t,
+                 np.where(t < t_acc + t_cruise, 0.5 * a * t_acc ** 2 + v * (t - t_acc),
+                          L - 0.5 * a * np.clip(total - t, 0.0, None) ** 2))
+    x[-1] = L
+    return math.copysign(1.0, d) * np.minimum(x, L)
+
+
+def trapezoid(distance: float = 1.0, v_max: float = 2.0, a_max: float = 5.0, t0: float = 1.0,
+              duration: float = 4.0, ts: float = 0.01) -> np.ndarray:
+    """Wheel-angle set point [rad] following a trapezoidal velocity profile from ``t0``, then held.
+
+    ``distance`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s^2].
+    """
+    t = time_grid(duration, ts)
+    t0 = _check("t0", t0, nonneg=True)
+    prof = trapezoid_profile(distance, v_max, a_max, ts)
+    k0 = int(round(t0 / ts))
+    r = np.full(len(t), prof[-1])
+    r[:k0] = 0.0
+    m = min(len(prof), len(t) - k0)
+    r[k0:k0 + m] = prof[:m]
+    return r
+
+
+@dataclass(frozen=True)
+class Straight:
+    """Drive straight by ``distance`` [m] (negative: backwards)."""
+
+    distance: float
+
+
+@dataclass(frozen=True)
+class Turn:
+    """Turn in place by ``angle`` [rad] (positive: to the left, counter-clockwise)."""
+
+    angle: float
+
+
+@dataclass(frozen=True)
+class Arc:
+    """Drive along an arc of ``radius`` [m] (centre on the left for ``angle`` > 0) through ``angle`` [rad]."""
+
+    radius: float
+    angle: float
+
+
+@dataclass
+class Manoeuvre:
+    """Wheel set points of a manoeuvre and the pose the robot should reach.
+
+    Attributes
+    ----------
+    t : (N,) time [s]
+    wheels : (N, 2) left and right wheel-angle set points [rad]
+    pose : (N, 3) planned frame pose x [m], y [m], heading [rad] (unicycle kinematics)
+    segments : list of the segments
+    """
+
+    t: np.ndarray
+    wheels: np.ndarray
+    pose: np.ndarray
+    segments: list
+
+
+def _wheel_travel(seg, b: float) -> tuple[float, float, float, float]:
+    """(left, right) rim travel [m], centre path length [m] and heading change [rad] of one segment."""
+    if isinstance(seg, Straight):
+        d = _check("Straight.distance", seg.distance)
+        return d, d, d, 0.0
+    if isinstance(seg, Turn):
+        a = _check("Turn.angle", seg.angle)
+        return -a * b / 2, a * b / 2, 0.0, a
+    if isinstance(seg, Arc):
+        R = _check("Arc.radius", seg.radius, positive=True)
+        a = _check("Arc.angle", seg.angle)
+        # Centre of the turn on the left for a > 0: inner (left) wheel on R - b/2, outer on R + b/2.
+        return (R - b / 2) * a, (R + b / 2) * a, R * abs(a), a
+    raise ConfigError(f"manoeuvre segment: expected Straight, Turn or Arc, got {seg!r}")
+
+
+def manoeuvre(segments, wheel_radius: float, track_width: float, *, v_max: float = 0.3,
+              a_max: float = 0.6, t0: float = 0.5, hold: float = 1.0, pause: float = 0.2,
+              ts: float = 0.01) -> Manoeuvre:
+    """Turn a list of segments into the two wheel-angle set points (paper section 2, Fig. 3).
+
+    Each segment follows a trapezoidal velocity profile in which the faster
+    wheel's rim respects ``v_max`` [m/s] and ``a_max`` [m/s^2]; the other wheel
+    follows the same normalised progress, so cornering gives the two wheels
+    different set points. ``pause`` [s] separates segments; the last set point
+    is held for ``hold`` [s].
+
+    Parameters
+    ----------
+    wheel_radius, track_width : float
+        From the model (:class:`wmr_sim.model.RobotIndex`), not typed twice.
+    """
+    r = _check("wheel_radius", wheel_radius, positive=True)
+    b = _check("track_width", track_width, positive=True)
+    if not segments:
+        raise ConfigError("manoeuvre: expected at least one segment, got none")
+    n0 = int(round(_check("t0", t0, nonneg=True) / ts))
+    npause = int(round(_check("pause", pause, nonneg=True) / ts))
+    wl = [np.zeros(n0)]
+    wr = [np.zeros(n0)]
+    poses = [np.zeros((n0, 3))]
+    x = y = h = 0.0
+    L = R_ = 0.0
+    for seg in segments:
+        dl, dr, ds, dh = _wheel_travel(seg, b)
+        big = max(abs(dl), abs(dr))
+        prog = trapezoid_profile(1.0, v_max / big, a_max / big, ts) if big > 0 else np.zeros(1)
+        wl.append(L + dl * prog / r)
+        wr.append(R_ + dr * prog / r)
+        # Planned pose along the segment (exact unicycle kinematics).
+        hh = h + dh * prog
+        if isinstance(seg, Straight):
+            px, py = x + dl * prog * math.cos(h), y + dl * prog * math.sin(h)
+        elif isinstance(seg, Turn):
+            px, py = np.full_like(prog, x), np.full_like(prog, y)
+        else:
+            Rr = seg.radius * math.copysign(1.0, seg.angle)
+            px = x + Rr * (np.sin(hh) - math.sin(h))
+            py = y - Rr * (np.cos(hh) - math.cos(h))
+        poses.append(np.column_stack([px, py, hh]))
+        L, R_ = L + dl / r, R_ + dr / r
+        x, y, h = float(px[-1]), float(py[-1]), float(hh[-1])
+        wl.append(np.full(npause, L))
+        wr.append(np.full(npause, R_))
+        poses.append(np.tile([x, y, h], (npause, 1)))
+    nh = int(round(_check("hold", hold, nonneg=True) / ts))
+    wl.append(np.full(nh, L))
+    wr.append(np.full(nh, R_))
+    poses.append(np.tile([x, y, h], (nh, 1)))
+    wheels = np.column_stack([np.concatenate(wl), np.concatenate(wr)])
+    pose = np.vstack(poses)
+    return Manoeuvre(t=np.arange(len(wheels)) * ts, wheels=wheels, pose=pose, segments=list(segments))
