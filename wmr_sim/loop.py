@@ -36,7 +36,7 @@ REST_SPEED = 0.164
 #: Below this controller voltage [V], at rest, the feedforward is ramped linearly
 #: (ff * u / FF_RAMP_V) instead of switching sign: a pure sign(u) chatters +-0.66 V
 #: every sample when the output sits one count from the set point.
-FF_RAMP_V = 0.05
+FF_RAMP_V = 0.02
 
 
 @dataclass
