@@ -1,0 +1,110 @@
+"""The command line: JSON outputs, Table 4 bands on the linear plant, and one-line errors with exit 2."""
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from wmr_sim.cli import main
+
+# Paper, Table 4 (linear-model simulation).
+PAPER = {"pid": (0.51, 12.0, None), "gpc": (0.33, 3.1, 74.0), "lqmpc": (0.34, 2.44, 80.0)}
+
+
+def run_cli(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def one_line_error(capsys, *argv) -> str:
+    rc, out, err = run_cli(capsys, *argv)
+    assert rc == 2, (rc, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_table4_linear_json_within_the_issue_bands(capsys):
+    rc, out, _ = run_cli(capsys, "table4", "--plant", "linear", "--json")
+    assert rc == 0
+    res = json.loads(out)
+    rows = res["rows"]
+    for name, (rise, umax, benefit) in PAPER.items():
+        row = rows[name]
+        assert abs(row["rise_time_s"] - rise) <= 0.05, (name, row["rise_time_s"])
+        assert abs(row["max_abs_input_v"] / umax - 1) <= 0.10, (name, row["max_abs_input_v"])
+        assert row["overshoot_pct"] <= 1.0, name
+        if benefit is not None:
+            assert abs(row["input_benefit_pct"] - benefit) <= 5.0, (name, row["input_benefit_pct"])
+    assert rows["pid"]["max_abs_input_v"] == pytest.approx(12.0)     # PID saturates
+
+
+def test_run_json_has_every_field(capsys):
+    rc, out, _ = run_cli(capsys, "run", "--plant", "linear", "--controller", "gpc", "--param", "ny=20",
+                         "--param", "lam=0.5", "--json")
+    assert rc == 0
+    res = json.loads(out)
+    assert res["controller"] == "gpc" and res["plant"] == "linear"
+    assert res["params"]["ny"] == 20 and res["params"]["lam"] == 0.5 and res["params"]["na"] == 18
+    for side in ("left", "right"):
+        assert set(res["metrics"][side]) >= {"rise_time_s", "settling_time_s", "overshoot_pct",
+                                             "max_abs_input_v", "input_energy_v2s", "final_error_rad"}
+    assert res["timing"]["controller_step_median_us"] > 0
+    assert res["timing"]["controller_step_p99_us"] >= res["timing"]["controller_step_median_us"]
+
+
+def test_run_ramp_on_mujoco(capsys):
+    rc, out, _ = run_cli(capsys, "run", "--plant", "mujoco", "--controller", "lqmpc", "--setpoint", "ramp",
+                         "--slope", "2", "--duration", "2", "--json")
+    assert rc == 0
+    res = json.loads(out)
+    assert abs(res["metrics"]["left"]["final_error_rad"]) < 0.2      # tracking a 2 rad/s ramp
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--param", "ny=0"], ["ny", ">= 1", "0"]),
+    (["--param", "nu=40"], ["nu", "40"]),
+    (["--param", "na=-1"], ["na", "-1"]),
+    (["--param", "lam=-0.1"], ["lam", "-0.1"]),
+    (["--param", "lam=nan"], ["lam", "nan"]),
+    (["--param", "ny=abc"], ["ny", "abc"]),
+    (["--param", "bogus=1"], ["bogus", "ny"]),
+    (["--param", "ny"], ["NAME=VALUE"]),
+])
+def test_bad_gpc_tuning_is_one_line_exit_2(capsys, argv, words):
+    line = one_line_error(capsys, "run", "--plant", "linear", "--controller", "gpc", *argv)
+    for w in words:
+        assert w in line, (w, line)
+
+
+def test_bad_lqmpc_r_is_one_line_exit_2(capsys):
+    line = one_line_error(capsys, "run", "--plant", "linear", "--controller", "lqmpc", "--param", "r=0")
+    assert "r" in line and "0" in line
+
+
+def test_bad_set_point_and_timestep_are_one_line_exit_2(capsys):
+    assert "t0" in one_line_error(capsys, "run", "--plant", "linear", "--t0", "9")
+    assert "not a whole multiple" in one_line_error(capsys, "identify", "--timestep", "0.003")
+    assert "invalid choice" in one_line_error(capsys, "run", "--controller", "mpc")
+    assert "invalid choice" in one_line_error(capsys, "nonsense")
+
+
+def test_identify_json(capsys):
+    rc, out, _ = run_cli(capsys, "identify", "--json")
+    assert rc == 0
+    res = json.loads(out)
+    assert {"K", "tau", "per_step"} <= set(res)
+    assert abs(res["K"] / 1.715 - 1) < 0.05 and abs(res["tau"] / 0.09 - 1) < 0.10
+
+
+def test_installed_console_script_runs():
+    exe = shutil.which("wmr-sim") or str(__import__("pathlib").Path(sys.executable).with_name("wmr-sim"))
+    p = subprocess.run([exe, "run", "--plant", "linear", "--param", "ny=0"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2
+    assert len(p.stderr.strip().splitlines()) == 1 and "ny" in p.stderr
