@@ -65,6 +65,9 @@ LQMPC_PAPER = controllers.defaults("lqmpc")
 #: "Nearly identical" responses (Figs. 9, 15, 19): RMS difference below this [rad] on the 1 rad step
 #: (the MuJoCo acceptance band of the Table 4 checks).
 RMS_IDENTICAL_RAD = 0.03
+#: "Without overshoot" on the quantised odometers: at most this many counts past the set point (the
+#: set point need not fall on a count, so one count is resolution, two the band of the MuJoCo checks).
+OVERSHOOT_COUNTS_SMOOTH = 2.0
 TS = 0.01
 DPI = 110
 COLORS = {"pid": "tab:red", "gpc": "tab:blue", "lqmpc": "tab:green"}
@@ -242,8 +245,11 @@ def fig05_06(figdir: Path) -> dict:
                f"{1e3 * TAU_PAPER:.0f} ms; the joint armature was derived from the paper's tau, so this one agrees "
                f"by construction), averaged over {len(res.per_step)} steps; the first-order fit of the 10 -> 11 V "
                f"step leaves {fit_rms:.3f} rad/s RMS ({numbers['fit_10_11']['residual_pct_of_rise']:.1f} % of the "
-               f"{rise_w:.2f} rad/s speed rise), mostly odometer quantisation at 50 Hz, so a first-order model fits "
-               f"as well as in the paper's Fig. 6.")
+               f"{rise_w:.2f} rad/s speed rise, one odometer count per sample is "
+               f"{_rad_per_count(tr) / ts:.3f} rad/s), "
+               + ("so the first-order model of Eq. (4) describes the step as well as in the paper's Fig. 6."
+                  if numbers["fit_10_11"]["residual_pct_of_rise"] < 5 else
+                  "more than a first-order model should leave, unlike the paper's Fig. 6."))
     return _result("fig05_06", figdir, fname, title, numbers, comment)
 
 
@@ -313,6 +319,12 @@ def _linear_vs_mujoco(figdir: Path, name: str, fid: str, fname: str, title: str)
     rms_true = _rms(tm.theta[:, 0] - tl.y[:, 0])
     slip = float(np.max(np.abs(tm.theta[:, 0] - tm.y[:, 0])))
     slip_end = float(tm.theta[-1, 0] - tm.y[-1, 0])
+    last = tm.t >= tm.t[-1] - 1.0                 # the last second, at rest
+    rest_v_rms = _rms(tm.voltage[last, 0])
+    rest_span = int(np.ptp(tm.counts[last, 0]))
+    moves = np.diff(tm.counts[last, 0])
+    moves = moves[moves != 0]
+    rest_rev = int(np.sum(np.diff(np.sign(moves)) != 0))
     paper = TABLE4[name]
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8))
@@ -335,7 +347,8 @@ def _linear_vs_mujoco(figdir: Path, name: str, fid: str, fname: str, title: str)
 
     numbers = {"rms_diff_rad": rms, "rms_diff_true_wheel_rad": rms_true,
                "max_abs_diff_rad": float(np.max(np.abs(diff))), "peak_slip_rad": slip,
-               "final_slip_rad": slip_end,
+               "final_slip_rad": slip_end, "rest_terminal_voltage_rms_v": rest_v_rms,
+               "rest_counts_span": rest_span, "rest_count_reversals": rest_rev, "rest_controller_output_max_v": float(np.max(np.abs(tm.u[last, 0]))),
                "rise_time_linear_s": ml["rise_time_s"], "rise_time_mujoco_s": mm["rise_time_s"],
                "settling_time_linear_s": ml["settling_time_s"], "settling_time_mujoco_s": mm["settling_time_s"],
                "overshoot_linear_pct": ml["overshoot_pct"], "overshoot_mujoco_pct": mm["overshoot_pct"],
@@ -353,7 +366,10 @@ def _linear_vs_mujoco(figdir: Path, name: str, fid: str, fname: str, title: str)
                + ("the responses are nearly identical, as the paper reports" if close else
                   f"not as close as the paper's nearly identical responses (RMS above {RMS_IDENTICAL_RAD} rad)")
                + f"; the true wheel angle ends {slip_end:+.4f} rad from the odometer's (peak slip {slip:.4f} rad"
-               + (", from the 12 V transient)." if numbers["max_terminal_voltage_mujoco_v"] >= 11.99 else ")."))
+               + (", from the 12 V transient)" if numbers["max_terminal_voltage_mujoco_v"] >= 11.99 else ")")
+               + f"; in the last second the odometer visits {rest_span + 1} counts with {rest_rev} reversals "
+               f"and the terminal voltage is {rest_v_rms:.2f} V RMS (friction feedforward included)"
+               + (", a quantisation limit cycle: the set point lies between two counts." if rest_rev >= 10 else "."))
     return _result(fid, figdir, fname, title, numbers, comment)
 
 
@@ -735,3 +751,392 @@ def fig14(figdir: Path) -> dict:
                   "as the paper says." if rise[0] < rise[1] else
                   f", while the smallest lambda does not hasten it ({rise[0]:.2f} s against {rise[1]:.2f} s)."))
     return _result("fig14", figdir, fname, title, numbers, comment)
+
+
+# ----------------------------------------------------------------------------- Fig. 16
+def _big_step_stats(tr: Trace, t0: float, amplitude: float) -> dict:
+    m = _metrics(tr, t0)
+    th = tr.theta[:, 0]
+    slip = th - tr.y[:, 0]
+    q = _rad_per_count(tr) if tr.meta.get("plant") == "mujoco" else float("nan")
+    return {"overshoot_odometer_pct": m["overshoot_pct"],
+            "overshoot_true_wheel_pct": overshoot_pct(th, amplitude),
+            "peak_slip_rad": float(np.max(np.abs(slip))), "final_slip_rad": float(slip[-1]),
+            "final_error_rad": m["final_error_rad"], "final_error_true_wheel_rad": float(amplitude - th[-1]),
+            "final_error_counts": m["final_error_rad"] / q if math.isfinite(q) else None,
+            "rise_time_s": m["rise_time_s"], "settling_time_s": m["settling_time_s"],
+            "max_controller_output_v": m["max_abs_input_v"],
+            "max_terminal_voltage_v": float(np.max(np.abs(tr.voltage[:, 0]))),
+            "electrical_energy_j": float(tr.energy[-1, 0]) if np.isfinite(tr.energy[-1, 0]) else None}
+
+
+def fig16(figdir: Path) -> dict:
+    """Fig. 16: 30 rad step on the MuJoCo robot, constrained against unconstrained GPC; slip shows."""
+    fname = "fig16_gpc_constraints_30rad.png"
+    title = "Fig. 16 — GPC: constrained against unconstrained law, 30 rad step (MuJoCo robot)"
+    A, t0, T = 30.0, 1.0, 6.0
+    ref = _step_ref(A, t0, T)
+    # The unconstrained law does not know the 12 V bound (its own output and memory u_{k-1} are not
+    # limited, umax = 1e6 V); only the motor driver limits the terminal voltage to 12 V (wmr_sim.loop).
+    # With n_u = 1, "constrained": false is the saturated law, identical to the QP (a clip of the increment).
+    cases = {"constrained": {"constrained": True},
+             "constrained_false_param": {"constrained": False},
+             "unconstrained": {"constrained": False, "umax": 1e6}}
+    mj = MujocoPlant()
+    traces = {k: _run("gpc", mj, p, ref) for k, p in cases.items()}
+    lin_traces = {k: _run("gpc", LinearPlant(), cases[k], ref) for k in ("constrained", "unconstrained")}
+    stats = {k: _big_step_stats(tr, t0, A) for k, tr in traces.items()}
+    lin_stats = {k: _big_step_stats(tr, t0, A) for k, tr in lin_traces.items()}
+    same = float(np.max(np.abs(traces["constrained"].y[:, 0] - traces["constrained_false_param"].y[:, 0])))
+
+    fig, axs = plt.subplots(1, 3, figsize=(16, 5))
+    a1, a2, a3 = axs
+    tc, tu = traces["constrained"], traces["unconstrained"]
+    a1.plot(tc.t, tc.ref[:, 0], "k--", lw=1, label="set point")
+    for tr, c, lab in ((tc, "tab:blue", "constrained"), (tu, "tab:red", "unconstrained")):
+        st = stats["constrained" if tr is tc else "unconstrained"]
+        a1.plot(tr.t, tr.y[:, 0], color=c, lw=1.8,
+                label=f"{lab}: odometer (overshoot {st['overshoot_odometer_pct']:.1f} %)")
+        a1.plot(tr.t, tr.theta[:, 0], color=c, lw=1, ls=":",
+                label=f"{lab}: true wheel (overshoot {st['overshoot_true_wheel_pct']:.1f} %)")
+    _style(a1, "time [s]", "wheel angle [rad]", loc="upper left")
+    a1.set_title("(a) output: odometer and true wheel angle", fontsize=10)
+    for tr, c, lab in ((tc, "tab:blue", "constrained"), (tu, "tab:red", "unconstrained")):
+        a2.plot(tr.t, tr.theta[:, 0] - tr.y[:, 0], color=c, lw=1.3, label=f"{lab}: peak "
+                f"{stats['constrained' if tr is tc else 'unconstrained']['peak_slip_rad']:.2f} rad")
+    _style(a2, "time [s]", "slip: true wheel − odometer [rad]", loc="lower left")
+    a2.set_title("(b) wheel slip (the odometers do not slip)", fontsize=10)
+    for tr, c, lab in ((tc, "tab:blue", "constrained"), (tu, "tab:red", "unconstrained")):
+        a3.step(tr.t, tr.voltage[:, 0], where="post", color=c, lw=1.2, label=f"{lab}: terminal voltage")
+    a3.set_ylim(-13.5, 13.5)
+    a3.text(0.02, 0.03, f"unconstrained law output reaches {stats['unconstrained']['max_controller_output_v']:.0f} V "
+            "(not shown): the motor driver clips it", transform=a3.transAxes, fontsize=8)
+    _style(a3, "time [s]", "voltage [V]", loc="upper right")
+    a3.set_title("(c) input at the motor terminals", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    _save(fig, figdir, fname, title)
+
+    numbers = {"amplitude_rad": A, "duration_s": T, "mujoco": stats, "linear": lin_stats,
+               "constrained_false_equals_constrained_max_diff_rad": same,
+               "unconstrained_umax_v": cases["unconstrained"]["umax"]}
+    c, u = stats["constrained"], stats["unconstrained"]
+    better = c["overshoot_odometer_pct"] <= u["overshoot_odometer_pct"]
+    comment = (f"Constrained GPC: odometer overshoot {c['overshoot_odometer_pct']:.2f} %, final error "
+               f"{c['final_error_rad']:+.4f} rad; the law unaware of the 12 V bound winds up: overshoot "
+               f"{u['overshoot_odometer_pct']:.0f} % ({lin_stats['unconstrained']['overshoot_odometer_pct']:.0f} % on "
+               f"the linear model) and {u['final_error_rad']:+.2f} rad still to go after {T - t0:.0f} s, so "
+               + ("taking the constraints into account considerably improves the response, as in the paper. " if better
+                  else "the constraints do not improve the response here, unlike the paper. ")
+               + f"The wheels slip under full voltage (peak {c['peak_slip_rad']:.2f} rad constrained, "
+               f"{u['peak_slip_rad']:.2f} rad unconstrained) while the odometers do not: the constrained run's "
+               f"true wheel angle overshoots by {c['overshoot_true_wheel_pct']:.2f} % where the odometer shows "
+               f"{c['overshoot_odometer_pct']:.2f} %, the sliding the paper gives as the cause of its overshoot. "
+               f"(With n_u = 1, \"constrained\": false gives the same run: max difference {same:.1e} rad.)")
+    return _result("fig16", figdir, fname, title, numbers, comment)
+
+
+# ----------------------------------------------------------------------------- Figs. 17, 20
+def _ramp_stats(tr: Trace, t_start: float, t_end: float, amplitude: float) -> dict:
+    e = tr.ref[:, 0] - tr.y[:, 0]
+    t = tr.t
+    mid = (t >= t_start + 0.25 * (t_end - t_start)) & (t <= t_start + 0.75 * (t_end - t_start))
+    after = t >= t_end
+    over = float(max(0.0, np.max(tr.y[after, 0] - amplitude)))
+    mujoco = tr.meta.get("plant") == "mujoco"
+    q = _rad_per_count(tr) if mujoco else float("nan")
+    return {"tracking_rms_rad": _rms(e), "tracking_max_rad": float(np.max(np.abs(e))),
+            "mid_ramp_error_rad": float(np.mean(e[mid])), "final_error_rad": float(e[-1]),
+            "overshoot_rad": over, "overshoot_pct": 100 * over / amplitude,
+            "final_error_counts": float(e[-1] / q) if mujoco else None,
+            "overshoot_counts": over / q if mujoco else None,
+            "max_abs_input_v": float(np.max(np.abs(tr.u[:, 0]))),
+            "peak_slip_rad": float(np.max(np.abs(tr.theta[:, 0] - tr.y[:, 0]))) if mujoco else None}
+
+
+def _ramp_figure(figdir: Path, name: str, fid: str, fname: str, title: str) -> dict:
+    R = RAMP
+    ref = setpoints.ramp(R["slope"], R["t0"], R["duration"], amplitude=R["amplitude"])
+    t_end = R["t0"] + R["amplitude"] / R["slope"]
+    tl = _run(name, LinearPlant(), None, ref)
+    tm = _run(name, MujocoPlant(), None, ref)
+    sl = _ramp_stats(tl, R["t0"], t_end, R["amplitude"])
+    sm = _ramp_stats(tm, R["t0"], t_end, R["amplitude"])
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5))
+    a1.plot(tl.t, tl.ref[:, 0], "k--", lw=1, label=f"ramp set point ({R['slope']:g} rad/s to {R['amplitude']:g} rad)")
+    a1.plot(tl.t, tl.y[:, 0], color="tab:blue", lw=1.8, label="linear model")
+    a1.plot(tm.t, tm.y[:, 0], color="tab:red", lw=1.2, label="MuJoCo, odometer")
+    a1.plot(tm.t, tm.theta[:, 0], color="tab:orange", lw=1, ls=":", label="MuJoCo, true wheel angle")
+    _style(a1, "time [s]", "wheel angle [rad]", loc="upper left")
+    a1.set_title(f"(a) output, {CONTROLLER_LABELS[name]} with the paper's tuning", fontsize=10)
+    ins = a1.inset_axes([0.52, 0.08, 0.45, 0.42])
+    for tr, c, ls, lw in ((tl, "k", "--", 1), (tl, "tab:blue", "-", 1.8), (tm, "tab:red", "-", 1.2)):
+        ins.plot(tr.t, tr.ref[:, 0] if c == "k" else tr.y[:, 0], color=c, ls=ls, lw=lw)
+    ins.plot(tm.t, tm.theta[:, 0], color="tab:orange", lw=1, ls=":")
+    ins.set_xlim(t_end - 0.3, t_end + 1.0)
+    ins.set_ylim(R["amplitude"] - 0.25, R["amplitude"] + 0.05)
+    ins.grid(True, alpha=0.35)
+    ins.tick_params(labelsize=7)
+    ins.set_title("end of the ramp (enlarged)", fontsize=8)
+    a1.indicate_inset_zoom(ins, edgecolor="grey")
+    a2.plot(tl.t, tl.ref[:, 0] - tl.y[:, 0], color="tab:blue", lw=1.8,
+            label=f"linear: RMS {sl['tracking_rms_rad']:.3f} rad, max {sl['tracking_max_rad']:.3f} rad")
+    a2.plot(tm.t, tm.ref[:, 0] - tm.y[:, 0], color="tab:red", lw=1.2,
+            label=f"MuJoCo: RMS {sm['tracking_rms_rad']:.3f} rad, max {sm['tracking_max_rad']:.3f} rad")
+    a2.axhline(0, color="k", lw=0.8)
+    _style(a2, "time [s]", "tracking error r − y [rad]", loc="upper right")
+    a2.set_title("(b) tracking error", fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    _save(fig, figdir, fname, title)
+
+    numbers = {"ramp": {**R, "t_end_s": t_end}, "linear": sl, "mujoco": sm,
+               "rms_diff_linear_mujoco_rad": _rms(tm.y[:, 0] - tl.y[:, 0])}
+    smooth = (sm["overshoot_counts"] <= OVERSHOOT_COUNTS_SMOOTH) and (sl["overshoot_pct"] <= 0.1)
+    comment = (f"{CONTROLLER_LABELS[name]} follows the {R['slope']:g} rad/s ramp with {sl['tracking_rms_rad']:.3f} rad "
+               f"RMS error on the linear model and {sm['tracking_rms_rad']:.3f} rad on MuJoCo (largest "
+               f"{sm['tracking_max_rad']:.3f} rad at the corners of the ramp, {sm['mid_ramp_error_rad']:+.4f} rad in "
+               f"its middle); at the end it reaches {R['amplitude']:g} rad with {sm['overshoot_counts']:.1f} odometer "
+               f"counts of overshoot on MuJoCo ({sl['overshoot_pct']:.3f} % on the linear model) and a final error of "
+               f"{sm['final_error_counts']:+.1f} counts, "
+               + (f"smoothly and without visible overshoot (within {OVERSHOOT_COUNTS_SMOOTH:g} counts, "
+                  f"{OVERSHOOT_COUNTS_SMOOTH * _rad_per_count(tm) * 1e3:.1f} mrad), "
+                  "as the paper shows." if smooth and sm["overshoot_counts"] > 0 else
+                  "smoothly and without overshoot, as the paper shows." if smooth else
+                  "with more overshoot than the paper's smooth approach."))
+    return _result(fid, figdir, fname, title, numbers, comment)
+
+
+def fig17(figdir: Path) -> dict:
+    """Fig. 17: GPC on a ramp set point, linear model and MuJoCo robot."""
+    return _ramp_figure(figdir, "gpc", "fig17", "fig17_gpc_ramp.png", "Fig. 17 — GPC: ramp set point")
+
+
+def fig20(figdir: Path) -> dict:
+    """Fig. 20: LQ-MPC on a ramp set point, linear model and MuJoCo robot."""
+    return _ramp_figure(figdir, "lqmpc", "fig20", "fig20_lqmpc_ramp.png", "Fig. 20 — LQ-MPC: ramp set point")
+
+
+# ----------------------------------------------------------------------------- Fig. 18
+def fig18(figdir: Path) -> dict:
+    """Fig. 18: the LQ-MPC input weight R (0.005, 0.045, 0.5, 5), beside the GPC step it was matched to."""
+    fname = "fig18_lqmpc_r.png"
+    title = "Fig. 18 — LQ-MPC: impact of the input weight R"
+    values = [0.005, 0.045, 0.5, 5.0]
+    r_paper = LQMPC_PAPER["r"]
+    ref = _step_ref()
+    gpc = _run("gpc", LinearPlant(), None, ref)
+    mg = _metrics(gpc)
+    runs, stats = _sweep("lqmpc", "r", values, ref)
+    for v, tr in runs.items():
+        stats[v]["rms_vs_gpc_rad"] = _rms(tr.y[:, 0] - gpc.y[:, 0])
+    grid = np.geomspace(values[0], values[-1], 31)
+    grid_rms = [_rms(_run("lqmpc", LinearPlant(), {"r": float(R)}, ref).y[:, 0] - gpc.y[:, 0]) for R in grid]
+    r_best = float(grid[int(np.argmin(grid_rms))])
+    _sweep_plot(figdir, fname, title, runs, stats, f"n_c = {LQMPC_PAPER['nc']}, n_a = {LQMPC_PAPER['na']}, "
+                "Q = CᵀC", r_paper, "R",
+                extra={"t": gpc.t, "y": gpc.y[:, 0], "label": f"GPC, paper tuning (rise {mg['rise_time_s']:.2f} s)"})
+    numbers = {"R": values, "per_R": {f"{v:g}": stats[v] for v in values}, "R_paper": r_paper,
+               "gpc_rise_time_s": mg["rise_time_s"], "gpc_overshoot_pct": mg["overshoot_pct"],
+               "R_grid": grid.tolist(), "R_grid_rms_vs_gpc_rad": grid_rms, "R_best_match_gpc": r_best,
+               "rise_time_s": [stats[v]["rise_time_s"] for v in values],
+               "overshoot_pct": [stats[v]["overshoot_pct"] for v in values],
+               "max_input_v": [stats[v]["max_abs_input_v"] for v in values]}
+    sp = stats[r_paper]
+    near = abs(math.log(r_best / r_paper)) < math.log(1.6)
+    comment = (f"R = {r_paper:g} gives a rise time of {sp['rise_time_s']:.2f} s and {sp['overshoot_pct']:.2f} % "
+               f"overshoot against the GPC's {mg['rise_time_s']:.2f} s and {mg['overshoot_pct']:.2f} % "
+               f"({sp['rms_vs_gpc_rad']:.3f} rad RMS apart), with a peak input of {sp['max_abs_input_v']:.2f} V; "
+               f"the best match to the GPC output on a {len(grid)}-point grid is R = {r_best:.3g}, "
+               + ("close to the paper's choice" if near else "away from the paper's choice")
+               + f"; smaller R is faster with overshoot ({stats[values[0]]['overshoot_pct']:.1f} % at R = "
+               f"{values[0]:g}), larger R slower (rise {stats[values[-1]]['rise_time_s']:.2f} s at R = {values[-1]:g}).")
+    return _result("fig18", figdir, fname, title, numbers, comment)
+
+
+# ----------------------------------------------------------------------------- Fig. 21
+def fig21(figdir: Path) -> dict:
+    """Fig. 21: LQ-MPC constraint handling, QP on the MCAS (n_c = 40) against plain saturation."""
+    fname = "fig21_lqmpc_constraints.png"
+    title = "Fig. 21 — LQ-MPC: constraint handling, QP on the MCAS against saturation"
+    A = 10.0
+    ref = _step_ref(A, STEP["t0"], STEP["duration"])
+    p_qp = {"constrained": True, "nc": 40}
+    p_sat = {"constrained": False}
+    umax = LQMPC_PAPER["umax"]
+    tq = _run("lqmpc", LinearPlant(), p_qp, ref)
+    ts_ = _run("lqmpc", LinearPlant(), p_sat, ref)
+    rows = controllers.build("lqmpc", p_qp).params["mcas_rows"]
+    dy = np.abs(tq.y[:, 0] - ts_.y[:, 0])
+    du = np.abs(tq.u[:, 0] - ts_.u[:, 0])
+    mq, ms = _metrics(tq), _metrics(ts_)
+    nsat_q = int(np.sum(np.abs(tq.u[:, 0]) >= umax - 1e-9))
+    nsat_s = int(np.sum(np.abs(ts_.u[:, 0]) >= umax - 1e-9))
+    # The same comparison on a 30 rad step, where the state starts outside the MCAS (QP infeasible).
+    ref30 = _step_ref(30.0, STEP["t0"], 5.0)
+    tq30 = _run("lqmpc", LinearPlant(), p_qp, ref30)
+    ts30 = _run("lqmpc", LinearPlant(), p_sat, ref30)
+
+    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 5))
+    a1.plot(tq.t, tq.ref[:, 0], "k--", lw=1, label="set point")
+    a1.plot(tq.t, tq.y[:, 0], color="tab:blue", lw=3, alpha=0.6, label=f"QP on the MCAS, n_c = 40 ({rows} rows)")
+    a1.plot(ts_.t, ts_.y[:, 0], color="tab:red", lw=1.2, ls="--", label="saturation only, n_c = 1")
+    _style(a1, "time [s]", "wheel angle [rad]", loc="lower right")
+    a1.set_title(f"(a) output, {A:g} rad step, linear model", fontsize=10)
+    a2.step(tq.t, tq.u[:, 0], where="post", color="tab:blue", lw=3, alpha=0.6, label=f"QP ({nsat_q} samples at 12 V)")
+    a2.step(ts_.t, ts_.u[:, 0], where="post", color="tab:red", lw=1.2, ls="--",
+            label=f"saturation ({nsat_s} samples at 12 V)")
+    _style(a2, "time [s]", "voltage [V]", loc="upper right")
+    a2.set_title("(b) input", fontsize=10)
+    floor = 1e-17
+    a3.semilogy(tq.t, np.maximum(dy, floor), color="tab:purple", lw=1, label=f"|Δy|, max {dy.max():.1e} rad")
+    a3.semilogy(tq.t, np.maximum(du, floor), color="tab:gray", lw=1, label=f"|Δu|, max {du.max():.1e} V")
+    a3.set_ylim(floor / 2, 1.0)
+    _style(a3, "time [s]", "|QP − saturation|", loc="upper right")
+    a3.set_title("(c) difference (floored at 1e-17)", fontsize=10)
+    for a in (a1, a2, a3):
+        a.set_xlim(0.6, tq.t[-1])
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
+    _save(fig, figdir, fname, title)
+
+    numbers = {"amplitude_rad": A, "nc_qp": 40, "mcas_rows": rows, "mcas_rows_paper": MCAS_ROWS_NC40,
+               "max_diff_output_rad": float(dy.max()), "max_diff_input_v": float(du.max()),
+               "fallbacks_qp": int(tq.fallbacks[0]), "fallbacks_saturation": int(ts_.fallbacks[0]),
+               "saturated_samples_qp": nsat_q, "saturated_samples_saturation": nsat_s,
+               "qp": {k: mq[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v")},
+               "saturation": {k: ms[k] for k in ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v")},
+               "step30": {"max_diff_output_rad": float(np.max(np.abs(tq30.y[:, 0] - ts30.y[:, 0]))),
+                          "fallbacks_qp": int(tq30.fallbacks[0])}}
+    same = dy.max() < 1e-6
+    comment = (f"On a {A:g} rad step the input saturates at 12 V for {nsat_q} samples; the QP on the MCAS "
+               f"(n_c = 40, {rows} rows against the paper's {MCAS_ROWS_NC40}) and plain saturation give outputs "
+               f"{dy.max():.1e} rad apart (inputs {du.max():.1e} V) with {int(tq.fallbacks[0])} QP fallbacks, "
+               + ("the same results, as the paper found" if same else "not the same results the paper found")
+               + f"; on a 30 rad step the QP is infeasible for the first {numbers['step30']['fallbacks_qp']} samples "
+               f"(saturated law as fallback) and the outputs still agree to "
+               f"{numbers['step30']['max_diff_output_rad']:.1e} rad.")
+    return _result("fig21", figdir, fname, title, numbers, comment)
+
+
+# ----------------------------------------------------------------------------- Figs. 22, 23
+@functools.lru_cache(maxsize=1)
+def _three_linear():
+    """The three controllers on the 1 rad step, linear model (runs once; the traces are deterministic)."""
+    ref = _step_ref()
+    traces = {n: _run(n, LinearPlant(), None, ref) for n in ("pid", "gpc", "lqmpc")}
+    rows = {}
+    for n, tr in traces.items():
+        rows[n] = _metrics(tr)
+    for n, row in rows.items():
+        row["input_benefit_pct"] = 100 * (1 - row["max_abs_input_v"] / rows["pid"]["max_abs_input_v"])
+        row["input_energy_benefit_pct"] = 100 * (1 - row["input_energy_v2s"] / rows["pid"]["input_energy_v2s"])
+    return traces, rows
+
+
+def _table4_numbers(rows: dict) -> dict:
+    return {n: {**row, "paper": TABLE4[n]} for n, row in rows.items()}
+
+
+def fig22(figdir: Path) -> dict:
+    """Fig. 22: outputs of PID, GPC and LQ-MPC on the 1 rad step (linear model, as the paper's Matlab figure)."""
+    fname = "fig22_outputs.png"
+    title = "Fig. 22 — Comparison of step responses: outputs (linear model)"
+    traces, rows = _three_linear()
+    fig, ax = plt.subplots(figsize=(9, 5.5))
+    ax.plot(traces["pid"].t, traces["pid"].ref[:, 0], "k--", lw=1, label="set point")
+    for n, tr in traces.items():
+        r = rows[n]
+        ax.plot(tr.t, tr.y[:, 0], color=COLORS[n], lw=1.8,
+                label=f"{CONTROLLER_LABELS[n]}: rise {r['rise_time_s']:.2f} s (paper {TABLE4[n]['rise_time_s']:.2f}), "
+                      f"settling {r['settling_time_s']:.2f} s ({TABLE4[n]['settling_time_s']:.2f})")
+    ax.set_xlim(0.6, traces["pid"].t[-1])
+    _style(ax, "time [s]", "wheel angle [rad]", loc="lower right")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    _save(fig, figdir, fname, title)
+    dr = {n: rows[n]["rise_time_s"] - TABLE4[n]["rise_time_s"] for n in rows}
+    ds = {n: rows[n]["settling_time_s"] - TABLE4[n]["settling_time_s"] for n in rows}
+    numbers = {"table4": _table4_numbers(rows), "rise_diff_vs_paper_s": dr, "settling_diff_vs_paper_s": ds,
+               "max_overshoot_pct": max(r["overshoot_pct"] for r in rows.values())}
+    ok = all(abs(v) <= 0.05 for v in dr.values()) and numbers["max_overshoot_pct"] <= 1.0
+    comment = ("Rise times " + ", ".join(f"{CONTROLLER_LABELS[n]} {rows[n]['rise_time_s']:.2f} s "
+                                         f"({TABLE4[n]['rise_time_s']:.2f})" for n in rows)
+               + " and settling times " + ", ".join(f"{rows[n]['settling_time_s']:.2f} s "
+                                                    f"({TABLE4[n]['settling_time_s']:.2f})" for n in rows)
+               + f" (paper's Table 4 in brackets), overshoot at most {numbers['max_overshoot_pct']:.2f} %: "
+               + ("within 0.05 s of the paper's rise times, both MPCs anticipating the step and reaching it faster "
+                  "than the PID, as in the paper." if ok else "outside the 0.05 s / 1 % bands of the paper's values."))
+    return _result("fig22", figdir, fname, title, numbers, comment)
+
+
+def fig23(figdir: Path) -> dict:
+    """Fig. 23: inputs of PID, GPC and LQ-MPC on the 1 rad step (linear model)."""
+    from .paper import ENERGY_BENEFIT_CLAIM_PCT
+
+    fname = "fig23_inputs.png"
+    title = "Fig. 23 — Comparison of step responses: inputs (linear model)"
+    traces, rows = _three_linear()
+    fig, ax = plt.subplots(figsize=(9, 5.5))
+    for n, tr in traces.items():
+        r = rows[n]
+        ben = "ref." if n == "pid" else f"benefit {r['input_benefit_pct']:.0f} % (paper {TABLE4[n]['input_benefit_pct']:.0f})"
+        ax.step(tr.t, tr.u[:, 0], where="post", color=COLORS[n], lw=1.6,
+                label=f"{CONTROLLER_LABELS[n]}: max {r['max_abs_input_v']:.2f} V "
+                      f"(paper {TABLE4[n]['max_abs_input_v']:g}), {ben}")
+    ax.set_xlim(0.6, 2.5)
+    _style(ax, "time [s]", "voltage [V]", loc="upper right")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    _save(fig, figdir, fname, title)
+    numbers = {"table4": _table4_numbers(rows), "energy_benefit_claim_pct": ENERGY_BENEFIT_CLAIM_PCT,
+               "max_input_rel_diff_vs_paper": {n: rows[n]["max_abs_input_v"] / TABLE4[n]["max_abs_input_v"] - 1
+                                               for n in rows}}
+    g, lq = rows["gpc"], rows["lqmpc"]
+    ok = all(abs(numbers["max_input_rel_diff_vs_paper"][n]) <= 0.10 for n in rows) and all(
+        abs(rows[n]["input_benefit_pct"] - TABLE4[n]["input_benefit_pct"]) <= 5 for n in ("gpc", "lqmpc"))
+    comment = (f"Peak inputs PID {rows['pid']['max_abs_input_v']:.2f} V (saturated), GPC {g['max_abs_input_v']:.2f} V, "
+               f"LQ-MPC {lq['max_abs_input_v']:.2f} V against the paper's 12, 3.1 and 2.44 V: input benefits "
+               f"{g['input_benefit_pct']:.0f} % and {lq['input_benefit_pct']:.0f} % (paper 74 and 80) and input-energy "
+               f"benefits {g['input_energy_benefit_pct']:.0f} % and {lq['input_energy_benefit_pct']:.0f} % ("
+               + ("more than" if min(g["input_energy_benefit_pct"], lq["input_energy_benefit_pct"])
+                  >= ENERGY_BENEFIT_CLAIM_PCT else "short of")
+               + f" the paper's \"up to {ENERGY_BENEFIT_CLAIM_PCT:.0f} %\"); "
+               + ("within 10 % / 5 points of the paper, " if ok else "outside the 10 % / 5 point bands of the paper, ")
+               + ("and the LQ-MPC input is below the GPC's, as the paper observes."
+                  if lq["max_abs_input_v"] < g["max_abs_input_v"] else "but the LQ-MPC input is not below the GPC's."))
+    return _result("fig23", figdir, fname, title, numbers, comment)
+
+
+#: Every figure function, in report order.
+ALL = [fig05_06, fig08, fig09, fig10, fig11, fig12, fig13, fig14, fig15, fig16, fig17, fig18, fig19, fig20,
+       fig21, fig22, fig23]
+
+
+def run_all(figdir: Path) -> list[dict]:
+    """Run every figure into ``figdir`` (created if missing); return their dicts in report order."""
+    figdir = Path(figdir)
+    figdir.mkdir(parents=True, exist_ok=True)
+    return [fn(figdir) for fn in ALL]
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+    import time
+
+    ap = argparse.ArgumentParser(description="Reproduce the paper's figures (PNG + numbers).")
+    ap.add_argument("out", nargs="?", default="out", help="output directory; figures go to OUT/figures")
+    args = ap.parse_args(argv)
+    figdir = Path(args.out) / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    res = []
+    for fn in ALL:
+        t = time.perf_counter()
+        res.append(fn(figdir))
+        print(f"{res[-1]['id']:9} {time.perf_counter() - t:6.2f} s  {res[-1]['file']}")
+        print(f"          {res[-1]['comment']}")
+    (Path(args.out) / "figures.json").write_text(json.dumps(res, indent=1, sort_keys=True))
+    print(f"{len(res)} figures in {time.perf_counter() - t_all:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
