@@ -77,7 +77,7 @@ def cmd_run(a) -> int:
         r = setpoints.ramp(a.slope, a.t0, a.duration,
                            amplitude=a.amplitude if a.amplitude_given else None)
     plant = _plant(a.plant, a.timestep, a.actuation)
-    tr = run_closed_loop(plant, ctrls, r)
+    tr = run_closed_loop(plant, ctrls, r, record_bodies=bool(a.rrd) and a.plant == "mujoco")
     metrics = {side: step_metrics(tr.t, tr.ref[:, j], tr.y[:, j], tr.u[:, j], a.t0)
                for j, side in enumerate(("left", "right"))}
     if a.plant == "mujoco":
@@ -168,6 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out", help="output folder (default ./out)")
     s.add_argument("--no-rrd", action="store_true", help="skip the rerun recordings")
     s.set_defaults(func=cmd_reproduce)
+
+    from .sweep import add_sweep_parser
+    add_sweep_parser(sub)
+    from .recording import add_replay_parser
+    add_replay_parser(sub)
     return p
 
 

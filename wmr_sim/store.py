@@ -1,0 +1,340 @@
+"""Result store of batch experiments: atomic files, one Parquet row per run, one .npz trace per run.
+
+Layout of a sweep's output folder::
+
+    DIR/manifest.json         provenance: spec, package versions, git commit, model file hashes, counts
+    DIR/spec.toml             the spec as given
+    DIR/runs.parquet          one row per run: run_id, status, error, configuration, metrics
+    DIR/parts/*.parquet       rows written while the sweep runs (merged into runs.parquet at the end)
+    DIR/traces/<run_id>.npz   each successful run's trace (numpy .npz; see :func:`trace_to_npz_bytes`)
+    DIR/summary.csv, .md      per controller: median and IQR of each metric, failures
+
+Every file is written to a temporary file in the same folder and moved into
+place with :func:`os.replace`, so a killed sweep never leaves a half-written
+file: a file is there complete or not at all. Rows reach disk in part files
+as batches finish; :meth:`ResultStore.consolidate` merges them (deduplicated
+by ``run_id``, the last write winning) into ``runs.parquet`` and removes them.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from .errors import ConfigError, WmrSimError
+
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
+           "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
+
+#: Trace arrays written to each run's .npz (plus ``meta_json``, a JSON string, and ``body_names``).
+TRACE_ARRAYS = ("t", "ref", "y", "counts", "theta", "u", "voltage", "current", "omega", "energy",
+                "pose", "step_us", "fallbacks", "body_pos", "body_quat")
+
+
+def _umask() -> int:
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+_UMASK = _umask()
+
+
+class StoreError(WmrSimError, OSError):
+    """A result folder that cannot be written or read (permissions, foreign or corrupt files)."""
+
+
+# -- atomic files ---------------------------------------------------------------------------------
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
+
+    On any exception (including KeyboardInterrupt) the temporary file is removed
+    and ``path`` is left as it was.
+    """
+    dest = Path(path)
+    folder = dest.parent if str(dest.parent) else Path(".")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix + ".tmp", dir=folder)
+    except OSError as exc:
+        raise StoreError(f"{dest}: cannot write in {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        with contextlib.suppress(OSError):
+            os.chmod(tmp, 0o666 & ~_UMASK)      # mkstemp makes 0600; give the file the usual mode
+        os.replace(tmp, dest)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = False) -> None:
+    """Write ``data`` to ``path`` atomically (temporary file in the same folder + ``os.replace``).
+
+    Atomic against a killed process in any case; ``durable`` also fsyncs the data
+    before the rename (survives a power cut, costs milliseconds).
+    """
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            if durable:
+                f.flush()
+                os.fsync(f.fileno())
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = False) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"), durable)
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_json(path: str | os.PathLike, obj) -> None:
+    """Write ``obj`` as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+
+
+def write_csv(path: str | os.PathLike, trace) -> None:
+    """Write a :class:`~wmr_sim.loop.Trace` as CSV (columns of ``trace.as_columns()``), atomically."""
+    cols = trace.as_columns()
+    names = list(cols)
+    arrays = [np.asarray(cols[k]) for k in names]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    for row in zip(*arrays):
+        w.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else int(v) for v in row])
+    atomic_write_text(path, buf.getvalue())
+
+
+# -- traces ---------------------------------------------------------------------------------------
+def trace_to_npz_bytes(trace, compress: bool = False) -> bytes:
+    """Serialise a trace to the bytes of a numpy ``.npz`` archive (arrays of :data:`TRACE_ARRAYS`).
+
+    ``meta_json`` holds ``trace.meta`` as JSON text; body poses are included when recorded.
+    Loading needs no pickle: ``np.load(path, allow_pickle=False)``.
+    """
+    arrays = {}
+    for name in TRACE_ARRAYS:
+        a = getattr(trace, name, None)
+        if a is not None:
+            arrays[name] = np.asarray(a)
+    arrays["meta_json"] = np.array(json.dumps(trace.meta, sort_keys=True, default=_json_default))
+    if getattr(trace, "body_names", ()):
+        arrays["body_names"] = np.array(list(trace.body_names), dtype=str)
+    buf = io.BytesIO()
+    (np.savez_compressed if compress else np.savez)(buf, **arrays)
+    return buf.getvalue()
+
+
+def read_trace(path: str | os.PathLike) -> dict:
+    """Load a stored trace: a dict of arrays plus ``meta`` (dict)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise StoreError(f"{path}: not a readable trace archive: {exc}") from None
+    out["meta"] = json.loads(str(out.pop("meta_json", "{}")))
+    return out
+
+
+# -- the store ------------------------------------------------------------------------------------
+class ResultStore:
+    """One sweep's result folder (see the module docstring for the layout).
+
+    Parameters
+    ----------
+    root : path
+        Output folder (created if needed).
+    schema : pyarrow.Schema, optional
+        Schema of the run rows; rows are cast to it (missing columns become null).
+    """
+
+    RUNS = "runs.parquet"
+
+    def __init__(self, root: str | os.PathLike, schema=None):
+        self.root = Path(root)
+        self.parts = self.root / "parts"
+        self.traces = self.root / "traces"
+        self.schema = schema
+        self._rows: list[dict] = []
+        self._nparts = 0
+        self._last_flush = time.monotonic()
+        self._session = f"{os.getpid()}-{time.time_ns()}"
+        # Folders are created by the first write (atomic_path), so a sweep that fails to start leaves nothing.
+
+    # -- reading ---------------------------------------------------------------------------------
+    def _part_files(self) -> list[Path]:
+        return sorted(p for p in self.parts.glob("*.parquet") if not p.name.startswith("."))
+
+    def read_runs(self):
+        """All stored rows (runs.parquet and part files) as a pyarrow Table, one row per ``run_id``."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        tables = []
+        files = ([self.root / self.RUNS] if (self.root / self.RUNS).is_file() else []) + self._part_files()
+        for f in files:
+            try:
+                tables.append(pq.read_table(f))
+            except Exception as exc:  # pyarrow raises ArrowInvalid and OSError subclasses
+                raise StoreError(f"{f}: not a readable Parquet file ({' '.join(str(exc).split())}); "
+                                 f"remove it to rerun its runs with --resume") from None
+        if not tables:
+            return pa.table({"run_id": pa.array([], pa.string()), "status": pa.array([], pa.string())}) \
+                if self.schema is None else self.schema.empty_table()
+        t = pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
+        return _dedupe_last(t)
+
+    def stored_ids(self) -> set[str]:
+        """Ids of every run with a stored row (finished: ok or failed)."""
+        t = self.read_runs()
+        return set(t.column("run_id").to_pylist()) if t.num_rows else set()
+
+    def has_results(self) -> bool:
+        return (self.root / self.RUNS).is_file() or bool(self._part_files())
+
+    def remove_stale_temporaries(self) -> int:
+        """Delete temporary files a killed writer left behind (``.<name>.*.tmp``); return how many."""
+        n = 0
+        for folder in (self.root, self.parts, self.traces):
+            for p in folder.glob(".*.tmp") if folder.is_dir() else ():
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    n += 1
+        return n
+
+    # -- writing ---------------------------------------------------------------------------------
+    def trace_path(self, run_id: str) -> Path:
+        return self.traces / f"{run_id}.npz"
+
+    def put_trace(self, run_id: str, data: bytes) -> Path:
+        """Store one run's trace (.npz bytes) atomically."""
+        p = self.trace_path(run_id)
+        atomic_write_bytes(p, data)
+        return p
+
+    def add(self, row: dict) -> None:
+        """Queue one run's row; it reaches disk at the next :meth:`flush`."""
+        self._rows.append(row)
+
+    def maybe_flush(self, every_s: float = 2.0, max_rows: int = 2000) -> None:
+        """Flush if ``every_s`` seconds went by since the last flush or many rows are queued."""
+        if self._rows and (time.monotonic() - self._last_flush >= every_s or len(self._rows) >= max_rows):
+            self.flush()
+
+    def flush(self) -> Path | None:
+        """Write the queued rows as one new part file (atomic); return its path."""
+        self._last_flush = time.monotonic()
+        if not self._rows:
+            return None
+        import pyarrow.parquet as pq
+        table = self._table(self._rows)
+        self._nparts += 1
+        p = self.parts / f"part-{self._session}-{self._nparts:05d}.parquet"
+        with atomic_path(p) as tmp:
+            pq.write_table(table, tmp)
+        self._rows = []
+        return p
+
+    def consolidate(self):
+        """Merge runs.parquet and the part files into runs.parquet (atomic), then remove the parts."""
+        import pyarrow.parquet as pq
+        self.flush()
+        parts = self._part_files()
+        t = self.read_runs()
+        if parts or not (self.root / self.RUNS).is_file():
+            if self.schema is not None:
+                t = _conform(t, self.schema)
+            with atomic_path(self.root / self.RUNS) as tmp:
+                pq.write_table(t, tmp)
+            for p in parts:            # after the merged file is in place: a crash here only leaves duplicates
+                with contextlib.suppress(OSError):
+                    p.unlink()
+        return t
+
+    def _table(self, rows: list[dict]):
+        import pyarrow as pa
+        if self.schema is None:
+            return pa.Table.from_pylist(rows)
+        cols = {}
+        for f in self.schema:
+            vals = [r.get(f.name) for r in rows]
+            try:
+                cols[f.name] = pa.array(vals, type=f.type)
+            except (pa.ArrowInvalid, pa.ArrowTypeError, OverflowError) as exc:
+                raise StoreError(f"column {f.name!r}: values do not fit type {f.type}: {exc}") from None
+        extra = sorted({k for r in rows for k in r} - set(self.schema.names))
+        if extra:
+            raise StoreError(f"rows carry columns not in the schema: {extra}")
+        return pa.table(cols, schema=self.schema)
+
+
+def _dedupe_last(t):
+    """Keep the last row of each run_id (rows are in write order)."""
+    import pyarrow as pa
+    if t.num_rows == 0:
+        return t
+    ids = t.column("run_id").to_pylist()
+    last = {}
+    for i, r in enumerate(ids):
+        last[r] = i
+    if len(last) == len(ids):
+        return t
+    keep = sorted(last.values())
+    return t.take(pa.array(keep, pa.int64()))
+
+
+def _conform(t, schema):
+    """Cast ``t`` to ``schema`` (columns of ``t`` not in it are kept after the schema's, e.g. from an older spec)."""
+    import pyarrow as pa
+    cols, fields = [], []
+    for f in schema:
+        if f.name in t.column_names:
+            c = t.column(f.name)
+            try:
+                c = c.cast(f.type) if c.type != f.type else c
+            except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+                f = pa.field(f.name, c.type)
+        else:
+            c = pa.nulls(t.num_rows, f.type)
+        cols.append(c)
+        fields.append(f)
+    for name in t.column_names:
+        if name not in schema.names:
+            cols.append(t.column(name))
+            fields.append(t.schema.field(name))
+    return pa.Table.from_arrays(cols, schema=pa.schema(fields))
+
+
+def iter_rows(table) -> Iterable[dict]:
+    """Rows of a pyarrow table as dicts."""
+    return table.to_pylist()
+
+
+def check_writable_dir(path: str | os.PathLike) -> Path:
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"--out: expected a folder, got an existing file {p}")
+    return p
