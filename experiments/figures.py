@@ -47,7 +47,7 @@ from controllers.models import K_PAPER, TAU_PAPER, black_box_tf, discretise  # n
 from wmr_sim import setpoints  # noqa: E402
 from wmr_sim.identify import SAMPLE_PERIOD, identify  # noqa: E402
 from wmr_sim.loop import Trace, run_closed_loop  # noqa: E402
-from wmr_sim.metrics import overshoot_pct, rise_time, step_metrics  # noqa: E402
+from wmr_sim.metrics import overshoot_pct, step_metrics  # noqa: E402
 from wmr_sim.plants import LinearPlant, MujocoPlant  # noqa: E402
 
 from .paper import CONTROLLER_LABELS, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4  # noqa: E402
@@ -348,7 +348,8 @@ def _linear_vs_mujoco(figdir: Path, name: str, fid: str, fname: str, title: str)
     numbers = {"rms_diff_rad": rms, "rms_diff_true_wheel_rad": rms_true,
                "max_abs_diff_rad": float(np.max(np.abs(diff))), "peak_slip_rad": slip,
                "final_slip_rad": slip_end, "rest_terminal_voltage_rms_v": rest_v_rms,
-               "rest_counts_span": rest_span, "rest_count_reversals": rest_rev, "rest_controller_output_max_v": float(np.max(np.abs(tm.u[last, 0]))),
+               "rest_counts_span": rest_span, "rest_count_reversals": rest_rev,
+               "rest_controller_output_max_v": float(np.max(np.abs(tm.u[last, 0]))),
                "rise_time_linear_s": ml["rise_time_s"], "rise_time_mujoco_s": mm["rise_time_s"],
                "settling_time_linear_s": ml["settling_time_s"], "settling_time_mujoco_s": mm["settling_time_s"],
                "overshoot_linear_pct": ml["overshoot_pct"], "overshoot_mujoco_pct": mm["overshoot_pct"],
@@ -479,6 +480,8 @@ def fig10(figdir: Path) -> dict:
     _save(fig, figdir, fname, title)
 
     g_all = np.array([gaps[k] for k in window])
+    p_end = float(pred[k0]["y"][-1])
+    y_end = float(tr.y[k0 + ny, 0])
     numbers = {"ny": ny, "na": na, "nu": GPC_PAPER["nu"], "step_sample": k0,
                "rms_gap_at_step_rad": gaps[k0], "rms_gap_first_seen_rad": gaps[k0 - na],
                "rms_gap_half_way_rad": gaps[k0 - na // 2],
@@ -486,12 +489,16 @@ def fig10(figdir: Path) -> dict:
                "rms_gap_max_at_s": float(t[window[int(g_all.argmax())]]),
                "prediction_instants_s": [float(t[k]) for k in inst],
                "gap_vs_ny": {str(n): v for n, v in gap_vs_ny.items()},
-               "ny_smallest_mean_gap": min(ny_list, key=lambda n: gap_vs_ny[n]["mean_rad"])}
+               "ny_smallest_mean_gap": min(ny_list, key=lambda n: gap_vs_ny[n]["mean_rad"]),
+               "predicted_at_horizon_end_rad": p_end, "closed_loop_at_horizon_end_rad": y_end}
     best = numbers["ny_smallest_mean_gap"]
     comment = (f"At the step instant the n_y = {ny} open-loop prediction departs from the closed loop by "
                f"{gaps[k0]:.3f} rad RMS over its horizon ({gaps[k0 - na]:.3f} rad when the step first enters the "
                f"preview, {na} samples earlier): with n_u = 1 the prediction holds the input constant, so the "
-               f"integrating plant's predicted angle overshoots where the closed loop brakes. Over the transient the "
+               f"integrating plant's predicted angle "
+               + (f"overshoots ({p_end:.2f} rad at the horizon end) where the closed loop brakes ({y_end:.2f} rad). "
+                  if p_end > y_end else f"ends at {p_end:.2f} rad against the closed loop's {y_end:.2f} rad. ")
+               + f"Over the transient the "
                f"mean gap is {gap_vs_ny[ny]['mean_rad']:.3f} rad for n_y = {ny} against "
                + ", ".join(f"{gap_vs_ny[n]['mean_rad']:.3f} (n_y = {n})" for n in ny_list if n != ny)
                + (f": n_y = {ny} gives the closest match among these, as the paper chose it."
@@ -539,7 +546,8 @@ def fig11(figdir: Path) -> dict:
         m = _metrics(tr)
         per_ny[str(n)] = {"rise_time_s": m["rise_time_s"], "overshoot_pct": m["overshoot_pct"],
                           "settling_time_s": m["settling_time_s"], "max_abs_input_v": m["max_abs_input_v"],
-                          "final_error_rad": m["final_error_rad"], "max_abs_output_rad": float(np.max(np.abs(tr.y[:, 0]))),
+                          "final_error_rad": m["final_error_rad"],
+                          "max_abs_output_rad": float(np.max(np.abs(tr.y[:, 0]))),
                           "spectral_radius": rho[n], "unstable": n in unstable}
     # Divergence of the unstable horizon over a long run: with the 12 V bound and without it.
     long = {}
@@ -553,7 +561,8 @@ def fig11(figdir: Path) -> dict:
             late = np.abs(e[tr.t >= 16]).max()
             long[lab] = {"trace": tr, "max_abs_output_rad": float(np.max(np.abs(tr.y[:, 0]))),
                          "t_exceeds_10x_s": float(tr.t[over[0]]) if over.size else None,
-                         "error_envelope_growth": float(late / early), "max_abs_input_v": float(np.abs(tr.u[:, 0]).max())}
+                         "error_envelope_growth": float(late / early),
+                         "max_abs_input_v": float(np.abs(tr.u[:, 0]).max())}
 
     fig, axs = plt.subplots(1, 3, figsize=(16, 5), gridspec_kw={"width_ratios": [1.3, 1, 1]})
     a1, a2, a3 = axs
@@ -601,11 +610,18 @@ def fig11(figdir: Path) -> dict:
     slower = _monotone(rises, increasing=True)
     comment = (f"With n_u = 1, n_a = 18 and lambda = 1 the closed loop is unstable for n_y = "
                f"{min(unstable)}..{max(unstable)} (largest pole modulus {rho[ny_bad]:.4f} at n_y = {ny_bad}); "
-               f"the growth is slow, so within 4 s the 12 V-bounded response only oscillates, and without the bound "
-               f"it exceeds 10 times the set point after {long['unbounded']['t_exceeds_10x_s']:.1f} s. "
+               f"the growth is slow: with the 12 V bound the response "
+               + ("stays in a bounded oscillation (limit cycle, at most "
+                  f"{long['bounded_12v']['max_abs_output_rad']:.1f} rad over 20 s)"
+                  if long["bounded_12v"]["t_exceeds_10x_s"] is None else
+                  f"exceeds 10 times the set point after {long['bounded_12v']['t_exceeds_10x_s']:.1f} s")
+               + (f", without it the output exceeds 10 times the set point after "
+                  f"{long['unbounded']['t_exceeds_10x_s']:.1f} s. " if long["unbounded"]["t_exceeds_10x_s"] is not None
+                  else f", and even without it stays below 10 times the set point over 20 s. ")
                if ny_bad is not None else "No short prediction horizon is unstable here, unlike the paper. ")
     comment += (f"Among the stable horizons shown ({', '.join(map(str, stable_shown))}) the rise time goes "
-                f"{_fmt_list(rises)} s and the overshoot {_fmt_list([per_ny[str(n)]['overshoot_pct'] for n in stable_shown], '.1f')} %: "
+                f"{_fmt_list(rises)} s and the overshoot "
+                f"{_fmt_list([per_ny[str(n)]['overshoot_pct'] for n in stable_shown], '.1f')} %: "
                 + ("longer horizons are slower and more cautious, as the paper says."
                    if slower else "longer horizons are not uniformly slower here."))
     return _result("fig11", figdir, fname, title, numbers, comment)
@@ -949,7 +965,8 @@ def fig18(figdir: Path) -> dict:
                f"the best match to the GPC output on a {len(grid)}-point grid is R = {r_best:.3g}, "
                + ("close to the paper's choice" if near else "away from the paper's choice")
                + f"; smaller R is faster with overshoot ({stats[values[0]]['overshoot_pct']:.1f} % at R = "
-               f"{values[0]:g}), larger R slower (rise {stats[values[-1]]['rise_time_s']:.2f} s at R = {values[-1]:g}).")
+               f"{values[0]:g}), larger R slower (rise {stats[values[-1]]['rise_time_s']:.2f} s at "
+               f"R = {values[-1]:g}).")
     return _result("fig18", figdir, fname, title, numbers, comment)
 
 
@@ -1057,13 +1074,22 @@ def fig22(figdir: Path) -> dict:
     numbers = {"table4": _table4_numbers(rows), "rise_diff_vs_paper_s": dr, "settling_diff_vs_paper_s": ds,
                "max_overshoot_pct": max(r["overshoot_pct"] for r in rows.values())}
     ok = all(abs(v) <= 0.05 for v in dr.values()) and numbers["max_overshoot_pct"] <= 1.0
+    faster = all(rows[n]["rise_time_s"] < rows["pid"]["rise_time_s"] and
+                 rows[n]["settling_time_s"] < rows["pid"]["settling_time_s"] for n in ("gpc", "lqmpc"))
+    # Anticipation: the MPC outputs leave 0 before the step (by 1 % of it), the PID's cannot.
+    k0 = int(round(STEP["t0"] / TS))
+    early = {n: bool(np.abs(traces[n].y[k0, 0]) > 0.01 * STEP["amplitude"]) for n in traces}
+    numbers["moves_before_step"] = early
     comment = ("Rise times " + ", ".join(f"{CONTROLLER_LABELS[n]} {rows[n]['rise_time_s']:.2f} s "
                                          f"({TABLE4[n]['rise_time_s']:.2f})" for n in rows)
                + " and settling times " + ", ".join(f"{rows[n]['settling_time_s']:.2f} s "
                                                     f"({TABLE4[n]['settling_time_s']:.2f})" for n in rows)
                + f" (paper's Table 4 in brackets), overshoot at most {numbers['max_overshoot_pct']:.2f} %: "
-               + ("within 0.05 s of the paper's rise times, both MPCs anticipating the step and reaching it faster "
-                  "than the PID, as in the paper." if ok else "outside the 0.05 s / 1 % bands of the paper's values."))
+               + ("within 0.05 s of the paper's rise times" if ok else
+                  "outside the 0.05 s / 1 % bands of the paper's values")
+               + ("; both MPCs anticipate the step and settle faster than the PID, as in the paper."
+                  if faster and early["gpc"] and early["lqmpc"] and not early["pid"] else
+                  "; the MPCs do not both anticipate the step and beat the PID, unlike the paper."))
     return _result("fig22", figdir, fname, title, numbers, comment)
 
 
@@ -1077,7 +1103,8 @@ def fig23(figdir: Path) -> dict:
     fig, ax = plt.subplots(figsize=(9, 5.5))
     for n, tr in traces.items():
         r = rows[n]
-        ben = "ref." if n == "pid" else f"benefit {r['input_benefit_pct']:.0f} % (paper {TABLE4[n]['input_benefit_pct']:.0f})"
+        ben = ("ref." if n == "pid" else
+               f"benefit {r['input_benefit_pct']:.0f} % (paper {TABLE4[n]['input_benefit_pct']:.0f})")
         ax.step(tr.t, tr.u[:, 0], where="post", color=COLORS[n], lw=1.6,
                 label=f"{CONTROLLER_LABELS[n]}: max {r['max_abs_input_v']:.2f} V "
                       f"(paper {TABLE4[n]['max_abs_input_v']:g}), {ben}")
