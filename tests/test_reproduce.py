@@ -1,0 +1,73 @@
+"""``wmr-sim reproduce``: the report, figures, results and recordings, and bit-identical reruns."""
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    from experiments.reproduce import reproduce
+    d = tmp_path_factory.mktemp("reproduce")
+    reproduce(d, rrd=True, log=lambda *a: None)
+    return d
+
+
+def test_every_output_is_written(out):
+    assert (out / "report.md").is_file() and (out / "results.json").is_file()
+    pngs = sorted((out / "figures").glob("*.png"))
+    assert len(pngs) == 17
+    for p in pngs:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rrds = sorted((out / "recordings").glob("*.rrd"))
+    assert [p.name for p in rrds] == ["cornering_gpc.rrd", "cornering_lqmpc.rrd", "cornering_pid.rrd"]
+    assert not list(out.rglob("*.tmp*"))                       # atomic writes leave no temporaries
+
+
+def test_report_references_existing_figures_and_no_missing_numbers(out):
+    report = (out / "report.md").read_text()
+    refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
+    assert len(refs) == 17
+    for r in refs:
+        assert (out / r).is_file(), r
+    assert "nan" not in report.lower().replace("nano", "")
+    for fig in ("Fig. 8", "Fig. 11", "Fig. 16", "Fig. 21", "Fig. 23", "Table 4"):
+        assert fig in report
+
+
+def test_results_json_equals_an_independent_rerun(out):
+    """Bit-identical: the report's Table 4 and cornering numbers computed again from scratch."""
+    from experiments.manoeuvres import cornering_metrics, cornering_setpoints, track
+    from experiments.table4 import table4
+    from wmr_sim.plants import MujocoPlant
+
+    res = json.loads((out / "results.json").read_text())
+    again = table4("mujoco")
+    for name, row in again["rows"].items():
+        for k in ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
+                  "electrical_energy_j", "final_error_counts", "rms_vs_linear_rad"):
+            assert res["table4"]["mujoco"]["rows"][name][k] == row[k], (name, k)
+    plant = MujocoPlant()
+    man = cornering_setpoints(plant)
+    for name in ("pid", "gpc", "lqmpc"):
+        m = cornering_metrics(track(name, plant, man), man)
+        for k, v in m.items():
+            assert res["cornering"]["rows"][name][k] == v, (name, k)
+
+
+def test_report_numbers_meet_the_timestep_goal(out):
+    res = json.loads((out / "results.json").read_text())
+    assert res["timestep_worst_rel_pct"] < 2.0
+    assert np.isfinite(res["identification"]["K"])
+
+
+def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd):
+    from wmr_sim.cli import main
+    assert main(["reproduce", "--out", str(tmp_path / "o"), "--no-rrd"]) == 0
+    _, err = capfd.readouterr()
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert 1 <= len(lines) <= 12                               # one line per 10 % at most, no bar
+    assert not (tmp_path / "o" / "recordings").exists()
