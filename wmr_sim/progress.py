@@ -52,6 +52,7 @@ class Progress:
         self._step = step_pct
         self._next_pct = self._step * (math.floor(self._pct() / self._step) + 1)
         self._bar = None
+        self._printed = None              # count shown by the last line (lines mode)
         if mode == "bar":
             from tqdm import tqdm
             self._bar = tqdm(total=self.total, desc=desc, unit=unit, file=self.file, initial=initial,
@@ -90,7 +91,7 @@ class Progress:
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        elif self.mode == "lines" and self.total and self.n < self.total:
+        elif self.mode == "lines" and self.total and self.n < self.total and self.n != self._printed:
             self._line()   # closing line when the work stopped short (error, Ctrl-C)
 
     # -- helpers -----------------------------------------------------------------------------
@@ -100,6 +101,7 @@ class Progress:
     def _line(self) -> None:
         r = self.rate
         left = (self.total - self.n) / r if r and r > 0 and math.isfinite(r) else float("nan")
+        self._printed = self.n
         head = f"{self.desc}: " if self.desc else ""
         tail = (f"in {format_duration(self.elapsed)}" if self.n >= self.total
                 else f"ETA {format_duration(left)}")

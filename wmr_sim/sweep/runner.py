@@ -39,6 +39,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -143,7 +144,10 @@ class _Dask:
         self.cluster = None
         if address is None:
             n = workers or os.cpu_count() or 1
-            with _sigint_ignored():
+            with _sigint_ignored(), warnings.catch_warnings():
+                # The scheduler's plain HTTP server (no dashboard with dashboard_address=None) takes
+                # 127.0.0.1:8787 or, if taken by another cluster, a free port: not worth a warning.
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             dashboard_address=None, silence_logs=logging.ERROR)
                 self.client = Client(self.cluster)

@@ -365,11 +365,11 @@ class Spec:
 
 
 def _flatten(table: dict, prefix: str, leaf) -> dict:
-    """Nested TOML tables to dotted paths; ``leaf(value)`` says where to stop."""
+    """Nested TOML tables to dotted paths; ``leaf(path, value)`` says where to stop."""
     out = {}
     for k, v in table.items():
         path = f"{prefix}.{k}" if prefix else k
-        if isinstance(v, dict) and not leaf(v):
+        if isinstance(v, dict) and not leaf(path, v):
             out.update(_flatten(v, path, leaf))
         else:
             out[path] = v
@@ -427,11 +427,11 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
                 traces=sw.get("traces", True), compress=sw.get("compress", False),
                 batch_size=sw.get("batch_size"), source=source, text=text)
 
-    for path, v in _flatten(doc.get("base", {}), "", lambda d: False).items():
+    for path, v in _flatten(doc.get("base", {}), "", lambda p, d: False).items():
         where = f"{source}: [base] {path}"
         spec.base[path] = check_value(lookup(path, where), v, where)
 
-    for path, v in _flatten(doc.get("grid", {}), "", lambda d: False).items():
+    for path, v in _flatten(doc.get("grid", {}), "", lambda p, d: False).items():
         where = f"{source}: [grid] {path}"
         p = lookup(path, where)
         if not isinstance(v, list):
@@ -451,7 +451,7 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
 
     rnd = dict(doc.get("random", {}))
     samples = rnd.pop("samples", None)
-    for path, v in _flatten(rnd, "", _is_dist).items():
+    for path, v in _flatten(rnd, "", lambda p, d: p in parameters() or _is_dist(d)).items():
         where = f"{source}: [random] {path}"
         p = lookup(path, where)
         if path in spec.base or path in spec.grid:

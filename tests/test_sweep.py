@@ -1,0 +1,489 @@
+"""Sweeps: spec validation, expansion, executors (local, dask), resume, failures, Ctrl-C, the shipped specs.
+
+Runs here are short (0.6-1 s of simulation) to keep the file well under a minute on 2 cores.
+Independent facts checked: row and file counts, bit-identical results across executors and
+batchings, resume rerunning nothing finished, every stored file complete, and model
+variations seen in the compiled MuJoCo model.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from wmr_sim.errors import ConfigError, WmrSimError
+from wmr_sim.sweep import expand, load_spec, parse_spec, run_sweep
+from wmr_sim.sweep.runner import ExecutorError, NONDETERMINISTIC, parse_executor
+from wmr_sim.sweep.spec import canonical_json, model_nominals, run_id
+
+ROOT = Path(__file__).resolve().parents[1]
+SWEEPS = ROOT / "experiments" / "sweeps"
+
+TINY = """
+[sweep]
+name = "tiny"
+seed = 3
+
+[base]
+setpoint = { kind = "step", t0 = 0.2, duration = 0.6 }
+
+[grid]
+controller = ["pid", "gpc", "lqmpc"]
+setpoint.amplitude = [0.5, 1.0]
+
+[random]
+samples = 2
+model.mass_scale = { uniform = [0.8, 1.2] }
+friction.compensation_v = { uniform = [0.7, 1.3], relative = true }
+"""   # 3 x 2 x 2 = 12 runs, 4 model variants
+
+
+def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def _rows(out: Path) -> list[dict]:
+    return pq.read_table(out / "runs.parquet").to_pylist()
+
+
+def _comparable(rows: list[dict]) -> dict:
+    drop = set(NONDETERMINISTIC)
+    return {r["run_id"]: {k: v for k, v in r.items() if k not in drop} for r in rows}
+
+
+def _traces(out: Path) -> dict:
+    res = {}
+    for f in sorted((out / "traces").glob("*.npz")):
+        with np.load(f, allow_pickle=False) as z:
+            res[f.stem] = {k: z[k].copy() for k in z.files if k != "step_us"}
+    return res
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Bit-identical rows (nan == nan) and traces."""
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        ra, rb = a[k], b[k]
+        if isinstance(ra, dict) and ra.keys() != rb.keys():
+            return False
+        for c in ra:
+            x, y = ra[c], rb[c]
+            if isinstance(x, np.ndarray):
+                if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+                    return False
+            elif isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+                continue
+            elif x != y:
+                return False
+    return True
+
+
+# -- validation: fails before any run, naming the key and the allowed values --------------------------
+@pytest.mark.parametrize("text, words", [
+    ("[sweeps]\nname = 'x'", ["'sweeps'", "sweep", "base", "grid", "random"]),
+    ("[sweep]\nnmae = 'x'", ["'nmae'", "name", "seed", "batch_size"]),
+    ("[sweep]\nseed = 'one'", ["seed", "integer", "'one'"]),
+    ("[base]\nmodel.mass_scael = 1.1", ["model.mass_scael", "model.mass_scale", "model.tyre_friction"]),
+    ("[base]\nmotorr.R = 1.0", ["'motorr'", "motor", "friction", "model"]),
+    ("[base]\ncontroller = 'mpc'", ["controller", "'mpc'", "pid", "gpc", "lqmpc"]),
+    ("[grid]\ncontroller = ['pid', 'dmc']", ["controller[1]", "'dmc'", "lqmpc"]),
+    ("[base]\ngpc.lamda = 2.0", ["gpc", "'lamda'", "lam", "ny"]),
+    ("[base]\ncontroller = 'pid'\ngpc.lam = 2.0", ["gpc.lam", "'gpc'", "not in this sweep", "['pid']"]),
+    ("[grid]\nsetpoint.amplitude = []", ["setpoint.amplitude", "non-empty list"]),
+    ("[grid]\nsetpoint.amplitude = 1.0", ["setpoint.amplitude", "list"]),
+    ("[grid]\nsetpoint.amplitude = [1.0, 'big']", ["setpoint.amplitude[1]", "finite number", "'big'"]),
+    ("[grid]\nsetpoint.amplitude = [1.0, 1]", ["setpoint.amplitude[1]", "duplicate"]),
+    ("[base]\ngpc.ny = 28.5", ["gpc.ny", "integer", "28.5"]),
+    ("[base]\npid.constrained = 1", ["pid.constrained", "true or false"]),
+    ("[base]\nplant.kind = 'linear'\nmodel.mass_scale = 1.1", ["model.mass_scale", "linear"]),
+    ("[random]\nmodel.mass_scale = { uniform = [0.8, 1.2] }", ["samples", "missing"]),
+    ("[random]\nsamples = 0", ["samples", ">= 1"]),
+    ("[random]\nsamples = 2\nmodel.mass_scale = { uniform = [1.2, 0.8] }", ["model.mass_scale.uniform", "lo < hi"]),
+    ("[random]\nsamples = 2\nmodel.mass_scale = { gauss = [1, 0.1] }", ["'gauss'", "uniform", "normal", "choice"]),
+    ("[random]\nsamples = 2\ngpc.ny = { uniform = [10, 30] }", ["gpc.ny", "integer", "randint"]),
+    ("[base]\nsetpoint = { t0 = 5.0, duration = 2.0 }", ["set point", "t0"]),
+    ("[base]\nseed = 1\n[grid]\nseed = [1, 2]", ["seed", "one table only"]),
+])
+def test_malformed_spec_fails_before_any_run(tmp_path, text, words):
+    with pytest.raises(ConfigError) as e:
+        load_spec(_write(tmp_path, text))
+    msg = str(e.value)
+    for w in words:
+        assert w in msg, (w, msg)
+    assert "\n" not in msg
+
+
+def test_cli_bad_spec_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
+    from wmr_sim.cli import main
+    spec = _write(tmp_path, "[grid]\ncontroller = ['pid', 'gpc']\nmodel.mass = [1.0]")
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("wmr-sim: error:") and "model.mass_scale" in err
+    assert not out.exists()
+    assert main(["sweep", str(tmp_path / "missing.toml")]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert main(["sweep", str(SWEEPS / "smoke.toml"), "--executor", "ray"]) == 2
+    assert "dask://HOST:PORT" in capsys.readouterr().err
+
+
+def test_unreachable_dask_address_fails_in_seconds_with_one_line(tmp_path):
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                      # nothing listens there now
+    t = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "wmr_sim", "sweep", str(SWEEPS / "smoke.toml"), "--out",
+                        str(tmp_path / "o"), "--executor", f"dask://127.0.0.1:{port}"],
+                       capture_output=True, text=True, timeout=60)
+    assert time.monotonic() - t < 15
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and f"127.0.0.1:{port}" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+    assert parse_executor("dask://localhost:8786") == ("dask-remote", "tcp://localhost:8786")
+    for bad in ("dask://host", "dask://host:0", "dask://h:99999", "tcp://h:1"):
+        with pytest.raises(ConfigError):
+            parse_executor(bad)
+
+
+# -- expansion --------------------------------------------------------------------------------------
+def test_grid_axes_of_one_controller_multiply_only_its_runs():
+    spec = parse_spec({"grid": {"controller": ["pid", "gpc"], "setpoint": {"amplitude": [0.5, 1.0]},
+                                "gpc": {"lam": [0.5, 1.0, 2.0]}}})
+    runs = expand(spec)
+    by = {}
+    for r in runs:
+        by.setdefault(r["config"]["controller"], []).append(r["config"])
+    assert len(by["pid"]) == 2 and len(by["gpc"]) == 6
+    assert all("gpc.lam" not in c for c in by["pid"])
+    assert sorted((c["setpoint.amplitude"], c["gpc.lam"]) for c in by["gpc"]) == \
+        sorted((a, l) for a in (0.5, 1.0) for l in (0.5, 1.0, 2.0))
+    # The key is the SHA-256 of the canonical configuration, computed here independently.
+    for r in runs:
+        text = json.dumps(r["config"], sort_keys=True, separators=(",", ":"))
+        assert r["run_id"] == hashlib.sha256(text.encode()).hexdigest()[:16]
+    assert len({r["run_id"] for r in runs}) == len(runs)
+
+
+def test_random_draws_are_paired_reproducible_and_independent_per_parameter():
+    doc = {"grid": {"controller": ["pid", "gpc", "lqmpc"]},
+           "random": {"samples": 50, "model": {"mass_scale": {"uniform": [0.8, 1.2]}},
+                      "friction": {"compensation_v": {"uniform": [0.7, 1.3], "relative": True}},
+                      "gpc": {"lam": {"loguniform": [0.1, 10.0]}}}}
+    runs = expand(parse_spec(doc))
+    assert len(runs) == 150
+    per_sample = {}
+    for r in runs:
+        c = r["config"]
+        per_sample.setdefault(c["sample"], set()).add((c["model.mass_scale"], c["friction.compensation_v"]))
+        assert 0.8 <= c["model.mass_scale"] <= 1.2
+        assert 0.7 * 0.66 <= c["friction.compensation_v"] <= 1.3 * 0.66      # relative to the nominal 0.66 V
+        assert ("gpc.lam" in c) == (c["controller"] == "gpc")
+    assert all(len(v) == 1 for v in per_sample.values())    # the same robot for the three controllers
+    masses = [next(iter(v))[0] for v in per_sample.values()]
+    assert len(set(masses)) == 50 and 0.9 < np.mean(masses) < 1.1
+    # Same seed: same draws; adding a parameter changes no other parameter's draws.
+    again = expand(parse_spec(doc))
+    assert [r["run_id"] for r in again] == [r["run_id"] for r in runs]
+    doc2 = json.loads(json.dumps(doc))
+    doc2["random"]["model"]["tyre_friction"] = {"uniform": [0.5, 0.9]}
+    runs2 = expand(parse_spec(doc2))
+    assert [r["config"]["model.mass_scale"] for r in runs2] == [r["config"]["model.mass_scale"] for r in runs]
+    doc3 = json.loads(json.dumps(doc))
+    doc3["sweep"] = {"seed": 1}
+    assert expand(parse_spec(doc3))[0]["config"]["model.mass_scale"] != runs[0]["config"]["model.mass_scale"]
+
+
+def test_shipped_specs():
+    smoke = load_spec(SWEEPS / "smoke.toml")
+    runs = expand(smoke)
+    assert len(runs) >= 12
+    assert {r["config"]["controller"] for r in runs} == {"pid", "gpc", "lqmpc"}
+    mc = load_spec(SWEEPS / "montecarlo.toml")
+    runs = expand(mc)
+    assert len(runs) >= 200
+    assert {r["config"]["controller"] for r in runs} == {"pid", "gpc", "lqmpc"}
+    m = np.array([r["config"]["model.mass_scale"] for r in runs])
+    f = np.array([r["config"]["friction.compensation_v"] for r in runs]) / 0.66
+    mu = np.array([r["config"]["model.tyre_friction"] for r in runs]) / model_nominals()["tyre_friction"]
+    for a, lo, hi in ((m, 0.8, 1.2), (f, 0.7, 1.3), (mu, 0.7, 1.3)):
+        assert a.min() >= lo and a.max() <= hi
+        assert a.min() < lo + 0.05 and a.max() > hi - 0.05      # the draws span the range
+    assert all(r["config"].get("setpoint.duration", 4.0) == 4.0 for r in runs)
+
+
+def test_model_variations_reach_the_compiled_mujoco_model():
+    """Independent check: masses, friction, contact and armature in MjModel, motor constants in the params."""
+    from wmr_sim.plants import MujocoPlant
+    from wmr_sim.sweep.worker import build_plant
+    nominal = MujocoPlant(settle=0.0)
+    m0 = nominal.model
+    cfg = {"model.mass_scale": 1.2, "model.tyre_friction": 0.5, "model.tyre_stiffness": 2e5,
+           "model.armature": 2.5e-3, "motor.R": 5.0, "plant.settle": 0.0}
+    p = build_plant(cfg)
+    m = p.model
+    assert m.body_mass.sum() == pytest.approx(1.2 * m0.body_mass.sum(), rel=1e-12)
+    assert m.body_inertia[1:] == pytest.approx(1.2 * m0.body_inertia[1:], rel=1e-12)
+    import mujoco
+    for g in ("left_tyre", "right_tyre"):
+        gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)
+        assert m.geom_friction[gid][0] == 0.5
+        assert m.geom_solref[gid][0] == pytest.approx(-2e5 / (10 / 9.81))
+        assert m.geom_solref[gid][1] == m0.geom_solref[gid][1]
+    assert m.dof_armature[p.index.wheel_dof] == pytest.approx([2.5e-3, 2.5e-3])
+    assert p.params.motor.R == 5.0 and nominal.params.motor.R == 4.5
+    frame = build_plant({"model.frame_mass": 3.0, "plant.settle": 0.0}).model
+    fid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "frame")
+    assert frame.body_mass[fid] == 3.0
+    assert frame.body_inertia[fid] == pytest.approx(m0.body_inertia[fid] * 3.0 / m0.body_mass[fid])
+
+
+# -- running ------------------------------------------------------------------------------------------
+def test_local_processes_store_every_run_and_match_inline_bit_for_bit(tmp_path):
+    spec = _write(tmp_path, TINY)
+    res = run_sweep(spec, tmp_path / "local", executor="local", workers=2, show_progress=False)
+    assert (res.total, res.ran, res.ok, res.failed, res.lost) == (12, 12, 12, 0, 0)
+    rows = _rows(tmp_path / "local")
+    assert len(rows) == 12 and {r["status"] for r in rows} == {"ok"}
+    assert {r["run_id"] for r in rows} == {r["run_id"] for r in expand(load_spec(spec))}
+    assert len(list((tmp_path / "local" / "traces").glob("*.npz"))) == 12
+    assert not list((tmp_path / "local" / "parts").glob("*"))          # merged into runs.parquet
+    for r in rows:                                                         # the row is its configuration
+        cfg = json.loads(r["config_json"])
+        assert run_id(cfg) == r["run_id"] and r["controller"] == cfg["controller"]
+        assert r["model.mass_scale"] == cfg["model.mass_scale"]
+        assert r["wall_s"] > 0 and math.isfinite(r["max_abs_input_v_left"])
+        if r["controller"] == "gpc":              # PID (~0.5 s) or LQ-MPC with more friction may not rise in 0.4 s
+            assert 0.25 < r["rise_time_s_left"] < 0.4
+    tr = np.load(tmp_path / "local" / "traces" / f"{rows[0]['run_id']}.npz")
+    assert tr["y"].shape == (61, 2) and json.loads(str(tr["meta_json"]))["run_id"] == rows[0]["run_id"]
+    m = json.loads((tmp_path / "local" / "manifest.json").read_text())
+    assert m["runs_total"] == 12 and m["runs_ok"] == 12 and m["sessions"][-1]["status"] == "complete"
+    prov = m["provenance"]
+    assert prov["packages"]["mujoco"] and prov["packages"]["pyarrow"]
+    xml = (ROOT / "robot_mjcf" / "wmr.xml").read_bytes()
+    assert prov["model_files"]["wmr.xml"] == hashlib.sha256(xml).hexdigest()
+    assert "commit" in prov["git"]
+    summary = (tmp_path / "local" / "summary.csv").read_text().splitlines()
+    assert summary[0].startswith("controller,metric,runs,ok,failed")
+    assert sum(1 for line in summary if line.startswith("gpc,rise_time_s,4,4,0,")) == 1
+    # Another batching and order, in this process: the same results, bit for bit.
+    inline = run_sweep(spec, tmp_path / "inline", executor="inline", batch_size=5, show_progress=False)
+    assert inline.ran == 12
+    assert _same(_comparable(rows), _comparable(_rows(tmp_path / "inline")))
+    assert _same(_traces(tmp_path / "local"), _traces(tmp_path / "inline"))
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, silence_logs=50)
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_dask_executors_give_bit_identical_results(tmp_path, dask_cluster):
+    spec = _write(tmp_path, TINY)
+    assert dask_cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    port = dask_cluster.scheduler_address.rsplit(":", 1)[1]
+    joined = run_sweep(spec, tmp_path / "joined", executor=f"dask://127.0.0.1:{port}", show_progress=False)
+    assert (joined.ran, joined.ok) == (12, 12) and "dask scheduler" in joined.executor
+    own = run_sweep(spec, tmp_path / "own", executor="dask", workers=2, show_progress=False)
+    assert (own.ran, own.ok) == (12, 12) and "LocalCluster" in own.executor
+    ref = run_sweep(spec, tmp_path / "inline", executor="inline", batch_size=12, show_progress=False)
+    assert ref.ran == 12
+    a = _comparable(_rows(tmp_path / "inline"))
+    assert _same(a, _comparable(_rows(tmp_path / "joined")))
+    assert _same(a, _comparable(_rows(tmp_path / "own")))
+    assert _same(_traces(tmp_path / "inline"), _traces(tmp_path / "joined"))
+    assert _same(_traces(tmp_path / "inline"), _traces(tmp_path / "own"))
+
+
+def test_resume_reruns_nothing_finished(tmp_path):
+    first = _write(tmp_path, TINY.replace("setpoint.amplitude = [0.5, 1.0]", "setpoint.amplitude = [0.5]"))
+    out = tmp_path / "out"
+    r1 = run_sweep(first, out, executor="inline", show_progress=False)
+    assert r1.ran == 6
+    stamps = {p.name: p.stat().st_mtime_ns for p in (out / "traces").glob("*.npz")}
+    old_rows = _comparable(_rows(out))
+    with pytest.raises(ConfigError, match="--resume"):
+        run_sweep(first, out, executor="inline", show_progress=False)
+    # The grown spec: only the 6 new runs are run; the finished ones are untouched.
+    grown = _write(tmp_path, TINY, "grown.toml")
+    r2 = run_sweep(grown, out, executor="inline", resume=True, show_progress=False)
+    assert (r2.total, r2.skipped, r2.ran) == (12, 6, 6)
+    rows = _rows(out)
+    assert len(rows) == 12
+    new = _comparable(rows)
+    assert all(_same({k: old_rows[k]}, {k: new[k]}) for k in old_rows)
+    for name, t in stamps.items():
+        assert (out / "traces" / name).stat().st_mtime_ns == t
+    r3 = run_sweep(grown, out, executor="inline", resume=True, show_progress=False)
+    assert (r3.skipped, r3.ran) == (12, 0)
+    m = json.loads((out / "manifest.json").read_text())
+    assert [s["ran"] for s in m["sessions"]] == [6, 6, 0]       # the refused call wrote nothing
+
+
+def test_failing_runs_are_stored_with_their_error_and_the_sweep_goes_on(tmp_path):
+    spec = _write(tmp_path, """
+[base]
+controller = "gpc"
+setpoint = { t0 = 0.2, duration = 0.6 }
+[grid]
+gpc.lam = [-1.0, 1.0]
+plant.timestep = [0.001, 0.05]
+""")
+    res = run_sweep(spec, tmp_path / "o", executor="inline", show_progress=False)
+    assert (res.ran, res.ok, res.failed) == (4, 1, 3)
+    rows = {(r["gpc.lam"], r["plant.timestep"]): r for r in _rows(tmp_path / "o")}
+    assert rows[(1.0, 0.001)]["status"] == "ok" and rows[(1.0, 0.001)]["error"] is None
+    assert rows[(-1.0, 0.001)]["status"] == "failed" and "lam" in rows[(-1.0, 0.001)]["error"]
+    assert "TuningError" in rows[(-1.0, 0.001)]["error"]
+    assert rows[(1.0, 0.05)]["status"] == "failed" and "SimulationDiverged" in rows[(1.0, 0.05)]["error"]
+    assert rows[(1.0, 0.05)]["rise_time_s_left"] is None            # no metrics for a failed run
+    traces = {p.stem for p in (tmp_path / "o" / "traces").glob("*.npz")}
+    assert traces == {rows[(1.0, 0.001)]["run_id"]}
+    text = (tmp_path / "o" / "summary.csv").read_text()
+    assert "gpc,rise_time_s,4,1,3," in text
+    # Failed runs are finished: --resume does not rerun them.
+    again = run_sweep(spec, tmp_path / "o", executor="inline", resume=True, show_progress=False)
+    assert again.ran == 0
+
+
+def _start(args, cwd):
+    return subprocess.Popen([sys.executable, "-m", "wmr_sim", "sweep", *args], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _wait_for_traces(out: Path, n: int, proc, timeout: float = 60.0) -> None:
+    t = time.monotonic()
+    while time.monotonic() - t < timeout:
+        if (out / "traces").is_dir() and len(list((out / "traces").glob("*.npz"))) >= n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError("no results appeared")
+
+
+def _check_complete_files(out: Path) -> set[str]:
+    """Every visible file loads; the rows and the traces of ok runs agree. Returns the stored ids."""
+    files = [p for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")]
+    ids = set()
+    for p in files:
+        if p.suffix == ".parquet":
+            ids |= set(pq.read_table(p).column("run_id").to_pylist())
+        elif p.suffix == ".npz":
+            with np.load(p, allow_pickle=False) as z:
+                assert z["y"].shape[1] == 2
+        elif p.suffix == ".json":
+            json.loads(p.read_text())
+    return ids
+
+
+def test_ctrl_c_stops_cleanly_keeps_finished_runs_and_resume_finishes(tmp_path):
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 20").replace("duration = 0.6", "duration = 1.0"))
+    out = tmp_path / "out"
+    proc = _start([str(spec), "--out", str(out), "--workers", "2"], tmp_path)
+    _wait_for_traces(out, 8, proc)
+    os.killpg(proc.pid, signal.SIGINT)          # the whole group, like a terminal's Ctrl-C
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "--resume" in err
+    rows = _rows(out)
+    stored = {r["run_id"] for r in rows}
+    assert 8 <= len(rows) < 120
+    assert stored == {p.stem for p in (out / "traces").glob("*.npz")}       # each finished run, whole
+    assert not list(out.rglob("*.tmp"))
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["sessions"][-1]["status"] == "interrupted" and m["runs_stored"] == len(rows)
+    res = run_sweep(spec, out, executor="local", workers=2, resume=True, show_progress=False)
+    assert res.skipped == len(rows) and res.ran == 120 - len(rows)
+    assert len(_rows(out)) == 120
+
+
+def test_killed_sweep_leaves_no_half_written_file(tmp_path):
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 20").replace("duration = 0.6", "duration = 1.0"))
+    out = tmp_path / "out"
+    proc = _start([str(spec), "--out", str(out), "--workers", "2"], tmp_path)
+    _wait_for_traces(out, 20, proc)
+    t = time.monotonic()
+    while not list((out / "parts").glob("part-*.parquet")) and time.monotonic() - t < 30:   # rows on disk
+        assert proc.poll() is None
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)         # no cleanup at all: parent and workers die at once
+    proc.communicate(timeout=30)
+    ids = _check_complete_files(out)
+    assert ids                                  # some rows reached disk as part files
+    res = run_sweep(spec, out, executor="inline", resume=True, show_progress=False)
+    assert res.skipped == len(ids) and res.ran == 120 - len(ids)
+    assert not list(out.rglob("*.tmp"))         # resume removed what the kill left
+    assert len(_rows(out)) == 120 and _check_complete_files(out) == {r["run_id"] for r in _rows(out)}
+
+
+def test_cli_sweep_prints_the_summary(tmp_path, capsys):
+    from wmr_sim.cli import main
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 1"))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--executor", "inline", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "6 runs" in out and "6 ok, 0 failed" in out
+    assert "rise_time_s" in out and "pid" in out and "lqmpc" in out
+    assert (tmp_path / "o" / "summary.md").read_text().count("rise_time_s") == 1
+    assert main(["sweep", str(spec), "--dry-run"]) == 0
+    assert "6 runs" in capsys.readouterr().out
+
+
+# -- progress ---------------------------------------------------------------------------------------------
+class _Stream(io.StringIO):
+    def __init__(self, tty: bool):
+        super().__init__()
+        self._tty = tty
+
+    def isatty(self):
+        return self._tty
+
+
+def test_progress_one_line_per_ten_percent_off_a_terminal_and_a_bar_on_one():
+    from wmr_sim.progress import progress
+    s = _Stream(False)
+    with progress(200, "demo", file=s) as bar:
+        for _ in range(200):
+            bar.update(1)
+    lines = s.getvalue().splitlines()
+    assert len(lines) == 10 and lines[0].startswith("demo: 20/200 (10 %)") and "200/200 (100 %)" in lines[-1]
+    s = _Stream(False)
+    with progress(10, "cut", file=s) as bar:
+        bar.update(3)
+    assert len(s.getvalue().splitlines()) == 1 and "cut: 3/10 (30 %)" in s.getvalue()   # closing line
+    t = _Stream(True)
+    with progress(50, "tty", file=t) as bar:
+        bar.update(50)
+    assert "50/50" in t.getvalue() and "run/s" in t.getvalue()
+    q = _Stream(True)
+    with progress(50, "off", file=q, enabled=False) as bar:
+        bar.update(50)
+        bar.write("hidden")
+    assert q.getvalue() == ""
+
+
+def test_errors_are_wmr_sim_errors():
+    assert issubclass(ExecutorError, WmrSimError)
+    assert issubclass(ConfigError, WmrSimError)
+    assert canonical_json({"b": 1, "a": 0.1}) == '{"a":0.1,"b":1}'
