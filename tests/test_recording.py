@@ -1,0 +1,234 @@
+"""rerun recordings read back with rerun's own reader, and the replay command.
+
+Independent facts: the visual geoms per body counted from the MJCF text (not from
+MuJoCo), one transform and one scalar per control sample, values equal to the trace,
+``rerun rrd verify`` accepting the file, and a web viewer listening on 127.0.0.1 only.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wmr_sim.recording import record_trace, replay_command, rerun_binary
+
+ROOT = Path(__file__).resolve().parents[1]
+BODIES = ("frame", "left_motor", "right_motor", "left_wheel", "right_wheel", "left_odometer", "right_odometer",
+          "caster_ball")
+KIND = {"box": "boxes", "cylinder": "cylinders", "sphere": "spheres"}
+
+
+def _visual_geoms_from_mjcf() -> dict[str, dict[str, int]]:
+    """Visual geoms per body and primitive, counted from robot_mjcf/wmr.xml itself."""
+    out = {}
+    for body in ET.parse(ROOT / "robot_mjcf" / "wmr.xml").getroot().iter("body"):
+        for g in body.findall("geom"):
+            if g.get("class") == "visual":
+                k = KIND[g.get("type")]
+                out.setdefault(body.get("name"), {}).setdefault(k, 0)
+                out[body.get("name")][k] += 1
+    return out
+
+
+def _chunks(path) -> dict[str, list]:
+    from rerun.chunk import RrdReader
+    by = {}
+    for c in RrdReader(str(path)).stream().to_chunks():
+        by.setdefault(str(c.entity_path), []).append(c)
+    return by
+
+
+def _column(chunks, name):
+    vals = []
+    for c in chunks:
+        rb = c.to_record_batch()
+        if name in rb.schema.names:
+            vals += rb.column(name).to_pylist()
+    return vals
+
+
+class _Prop:
+    preview, fallbacks, ts = 1, 0, 0.01
+
+    def reset(self, y0=0.0, u0=0.0):
+        pass
+
+    def step(self, y, r):
+        return float(np.clip(8.0 * (r[0] - y), -12, 12))
+
+
+@pytest.fixture(scope="module")
+def mujoco_run():
+    from wmr_sim.loop import run_closed_loop
+    from wmr_sim.plants import MujocoPlant
+    from wmr_sim.setpoints import step
+    plant = MujocoPlant()
+    r = step(1.0, 0.2, 1.0)
+    ref = np.column_stack([r, -r])                  # turn in place: the frame yaws, the path is short
+    return plant, run_closed_loop(plant, [_Prop(), _Prop()], ref, record_bodies=True)
+
+
+def test_recording_holds_the_robot_poses_and_signals(tmp_path, mujoco_run):
+    plant, tr = mujoco_run
+    n = len(tr.t)
+    p = record_trace(tmp_path / "run.rrd", tr, plant, name="prop-turn")
+    assert p.is_file() and not [f for f in tmp_path.iterdir() if f.name.endswith(".tmp")]
+    by = _chunks(p)
+    geoms = _visual_geoms_from_mjcf()
+    assert set(geoms) == set(BODIES)
+    for body, kinds in geoms.items():
+        ent = f"/world/robot/{body}"
+        assert len(_column(by[ent], "Transform3D:translation")) == n, body
+        for kind, count in kinds.items():
+            chunks = by[f"{ent}/{kind}"]
+            assert all(c.is_static for c in chunks)
+            col = {"boxes": "Boxes3D:half_sizes", "cylinders": "Cylinders3D:radii",
+                   "spheres": "Ellipsoids3D:half_sizes"}[kind]
+            cells = _column(chunks, col)
+            assert len(cells) == 1 and len(cells[0]) == count, (body, kind)
+    # Poses and signals are the trace's, at the control samples.
+    b = list(tr.body_names).index("left_wheel")
+    tl = np.array(_column(by["/world/robot/left_wheel"], "Transform3D:translation"))
+    tl = tl.reshape(n, 3)
+    assert np.allclose(tl, tr.body_pos[:, b], atol=1e-6)
+    q = np.array(_column(by["/world/robot/left_wheel"], "Transform3D:quaternion")).reshape(n, 4)
+    assert np.allclose(q[:, 3], tr.body_quat[:, b, 0], atol=1e-6)           # w last in rerun
+    for wheel, j in (("left", 0), ("right", 1)):
+        for sub, arr in (("angle/reference", tr.ref), ("angle/odometer", tr.y), ("angle/true", tr.theta),
+                         ("voltage", tr.voltage)):
+            vals = _column(by[f"/plots/{wheel}/{sub}"], "Scalars:scalars")
+            assert len(vals) == n, (wheel, sub)
+            assert np.array_equal(np.array(vals).ravel(), arr[:, j]), (wheel, sub)
+    t_ns = _column(by["/plots/left/voltage"], "sim_time")
+    assert [int(round(v.total_seconds() * 1e9)) if hasattr(v, "total_seconds") else int(v) for v in t_ns] == \
+        [int(round(x * 1e9)) for x in tr.t]
+    strip = _column(by["/world/path"], "LineStrips3D:strips")
+    assert len(strip) == 1 and len(strip[0][0]) == n
+    assert abs(tr.pose[-1, 2]) > 0.05                       # the robot did turn
+    r = subprocess.run([rerun_binary(), "rrd", "verify", str(p)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+
+def test_without_body_poses_the_frame_pose_moves_the_robot(tmp_path, mujoco_run):
+    from dataclasses import replace
+    plant, tr = mujoco_run
+    flat = replace(tr, body_pos=None, body_quat=None, body_names=())
+    by = _chunks(record_trace(tmp_path / "flat.rrd", flat, plant, name="flat"))
+    n = len(tr.t)
+    assert len(_column(by["/world/robot"], "Transform3D:translation")) == n
+    for body in BODIES:
+        chunks = by[f"/world/robot/{body}"]
+        assert all(c.is_static for c in chunks) and len(_column(chunks, "Transform3D:translation")) == 1
+
+
+def test_linear_plant_recording_has_plots_and_no_robot(tmp_path):
+    from wmr_sim.loop import run_closed_loop
+    from wmr_sim.plants import LinearPlant
+    from wmr_sim.setpoints import step
+    tr = run_closed_loop(LinearPlant(), [_Prop(), _Prop()], step(1.0, 0.1, 0.5))
+    by = _chunks(record_trace(tmp_path / "lin.rrd", tr, None, name="lin"))
+    assert not [e for e in by if e.startswith("/world/robot")]
+    assert len(_column(by["/plots/right/angle/odometer"], "Scalars:scalars")) == len(tr.t) == 51
+
+
+def test_cli_run_rrd_records_the_body_poses(tmp_path, capsys):
+    from wmr_sim.cli import main
+    p = tmp_path / "cli.rrd"
+    assert main(["run", "--controller", "pid", "--duration", "1", "--t0", "0.2", "--rrd", str(p)]) == 0
+    capsys.readouterr()
+    by = _chunks(p)
+    assert len(_column(by["/world/robot/right_wheel"], "Transform3D:translation")) == 101
+    assert len(_column(by["/plots/left/voltage"], "Scalars:scalars")) == 101
+
+
+def test_replay_uses_the_native_viewer_binary(tmp_path):
+    cmd = replay_command(tmp_path / "x.rrd")
+    with open(cmd[0], "rb") as f:
+        assert f.read(4) == b"\x7fELF"              # the binary itself, not the Python wrapper
+    web = replay_command(tmp_path / "x.rrd", web=True, port=1234, web_viewer_port=5678)
+    assert web[web.index("--bind") + 1] == "127.0.0.1" and "--serve-web" in web
+
+
+def test_replay_bad_files_fail_with_one_line(tmp_path, capsys):
+    from wmr_sim.cli import main
+    assert main(["replay", str(tmp_path / "none.rrd")]) == 2
+    assert "not found" in capsys.readouterr().err
+    (tmp_path / "x.rrd").write_text("hello")
+    assert main(["replay", "--web", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a rerun recording" in err
+
+
+def _free_port() -> int:
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _listeners(port: int) -> set[str]:
+    """Local addresses in LISTEN state on ``port`` (IPv4 and IPv6), from /proc/net."""
+    out = set()
+    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(f).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            parts = line.split()
+            addr, hexport = parts[1].rsplit(":", 1)
+            if int(hexport, 16) == port and parts[3] == "0A":
+                out.add(addr)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net")
+def test_replay_web_serves_on_loopback_only_and_stops(tmp_path, mujoco_run):
+    plant, tr = mujoco_run
+    rrd = record_trace(tmp_path / "web.rrd", tr, plant, name="web")
+    grpc, http = _free_port(), _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "replay", "--web", "--port", str(grpc),
+                             "--web-viewer-port", str(http), str(rrd)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        t = time.monotonic()
+        status = None
+        while time.monotonic() - t < 60 and status != 200:
+            assert proc.poll() is None, proc.communicate()
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{http}/", timeout=2) as r:
+                    status = r.status
+            except OSError:
+                time.sleep(0.2)
+        assert status == 200
+        for port in (grpc, http):
+            addrs = _listeners(port)
+            assert addrs and addrs <= {"0100007F"}, (port, addrs)      # 127.0.0.1, never 0.0.0.0 or ::
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)          # Ctrl-C: the command stops its viewer
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    t = time.monotonic()
+    while time.monotonic() - t < 10:
+        try:
+            os.killpg(proc.pid, 0)                  # anything left of the group we started?
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("the rerun server outlived the replay command")
+    assert not _listeners(http)
