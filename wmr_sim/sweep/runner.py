@@ -144,7 +144,11 @@ class _Dask:
         self.cluster = None
         if address is None:
             n = workers or os.cpu_count() or 1
-            with _sigint_ignored(), warnings.catch_warnings():
+            import dask
+            # The workers' statistical profiler samples the task thread's stack every 10 ms; with a
+            # Python callback in every MuJoCo step that costs 5-10 % of the run time: off.
+            with _sigint_ignored(), warnings.catch_warnings(), \
+                    dask.config.set({"distributed.worker.profile.enabled": False}):
                 # The scheduler's plain HTTP server (no dashboard with dashboard_address=None) takes
                 # 127.0.0.1:8787 or, if taken by another cluster, a free port: not worth a warning.
                 warnings.filterwarnings("ignore", message="Port .* is already in use")
@@ -391,6 +395,9 @@ class SweepResult:
     executor: str = ""
     summary: list = field(default_factory=list)
     errors: list = field(default_factory=list)
+    #: (seconds since the start, runs done) after each batch: throughput over time.
+    timeline: list = field(default_factory=list)
+    t_start: float = 0.0
 
     @property
     def rate_per_min(self) -> float:
@@ -438,6 +445,7 @@ def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = No
     todo = [r for r in runs if r["run_id"] not in done]
     res = SweepResult(out=out, total=len(runs), skipped=len(runs) - len(todo), executor=executor)
 
+    t0 = res.t_start = time.perf_counter()
     ex = make_executor(executor, workers) if todo else None   # fails before anything is written
 
     manifest_path = out / "manifest.json"
@@ -460,7 +468,6 @@ def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = No
             ex.close(abort=True)
         raise
 
-    t0 = time.perf_counter()
     try:
         if ex is not None:
             res.executor = ex.label
@@ -519,6 +526,8 @@ def _drive(ex, batches, spec: Spec, store: ResultStore, res: SweepResult, show_p
                     raise
                 res.interrupted = True
                 queue.clear()
+                for f in [f for f in inflight if f.cancel()]:     # not started yet: drop, run nothing more
+                    del inflight[f]
                 bar.write(f"interrupted: finishing the {len(inflight)} running batch(es) and keeping every "
                           f"finished run (Ctrl-C again to stop at once)")
 
@@ -542,6 +551,7 @@ def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
         else:
             res.failed += 1
     bar.update(len(results))
+    res.timeline.append((time.perf_counter() - res.t_start, res.ran))
 
 
 def nondeterministic_columns() -> tuple[str, ...]:
