@@ -156,6 +156,10 @@ def test_replay_uses_the_native_viewer_binary(tmp_path):
         assert f.read(4) == b"\x7fELF"              # the binary itself, not the Python wrapper
     web = replay_command(tmp_path / "x.rrd", web=True, port=1234, web_viewer_port=5678)
     assert web[web.index("--bind") + 1] == "127.0.0.1" and "--serve-web" in web
+    from wmr_sim.recording import write_blueprint
+    bp = write_blueprint(tmp_path / "layout.rbl")           # the layout replay hands to the viewer
+    assert bp.read_bytes()[:3] == b"RRF"
+    assert replay_command(tmp_path / "x.rrd", blueprint=bp)[1:] == [str(tmp_path / "x.rrd"), str(bp)]
 
 
 def test_replay_bad_files_fail_with_one_line(tmp_path, capsys):

@@ -29,19 +29,24 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ConfigError, WmrSimError
 
-__all__ = ["record_trace", "rerun_binary", "add_replay_parser", "cmd_replay", "VISUAL_GROUP", "ReplayError"]
+__all__ = ["record_trace", "write_blueprint", "rerun_binary", "add_replay_parser", "cmd_replay", "VISUAL_GROUP", "ReplayError"]
 
 #: MJCF geom group of the visual geoms (robot_mjcf/wmr.xml, default class "visual").
 VISUAL_GROUP = 2
 WHEELS = ("left", "right")
+#: rerun application id of every recording (blueprints apply per application).
+APP_ID = "wmr-sim"
 
 
 class ReplayError(WmrSimError, RuntimeError):
@@ -143,22 +148,25 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
     if n == 0:
         raise ConfigError("record_trace: the trace has no samples")
     steps = np.arange(n)
-    rec = rr.RecordingStream("wmr-sim", recording_id=recording_id or name)
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id or name)
     path = Path(path)
     with atomic_path(path, suffix=".rrd") as tmp:
-        rec.save(str(tmp))
+        rec.save(str(tmp))           # the layout (2.5 ms a file) comes with `wmr-sim replay`: write_blueprint
         try:
             def index():
                 return [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=t)]
 
             rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-            rec.log("world/ground", rr.Boxes3D(half_sizes=[[1.0, 1.0, 0.0005]], centers=[[0.0, 0.0, -0.0005]],
-                                               colors=[[60, 80, 100, 255]], fill_mode="solid"), static=True)
             pose = np.asarray(trace.pose, dtype=float)
+            half = max(0.5, float(np.max(np.abs(pose[:, :2]))) + 0.3) if np.all(np.isfinite(pose)) else 1.0
+            rec.log("world/ground", rr.Boxes3D(half_sizes=[[half, half, 0.0005]], centers=[[0.0, 0.0, -0.0005]],
+                                               colors=[[60, 80, 100, 255]], fill_mode="solid"), static=True)
             strip = np.column_stack([pose[:, 0], pose[:, 1], np.full(n, 0.001)])
             rec.log("world/path", rr.LineStrips3D([strip], radii=0.002, colors=[[240, 200, 40, 255]]), static=True)
             if plant is not None and getattr(plant, "model", None) is not None:
                 _log_robot(rec, rr, trace, plant, index)
+            for w in WHEELS:
+                rec.log(f"plots/{w}/voltage", rr.SeriesLines(names=f"{w} voltage"), static=True)
             for j, w in enumerate(WHEELS):
                 for sub, arr in (("angle/reference", trace.ref), ("angle/odometer", trace.y),
                                  ("angle/true", trace.theta), ("voltage", trace.voltage)):
@@ -166,6 +174,41 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
                                      columns=rr.Scalars.columns(scalars=np.asarray(arr, dtype=float)[:, j]))
         finally:
             rec.disconnect()          # flushes and writes the footer
+    return path
+
+
+_BLUEPRINT = None
+
+
+def _blueprint():
+    """Default layout: the robot in 3D beside the wheel angles and the voltages, on sim_time."""
+    global _BLUEPRINT
+    if _BLUEPRINT is None:
+        import rerun.blueprint as rrb
+        _BLUEPRINT = rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="robot"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="plots/left/angle", name="left wheel angle [rad]"),
+                    rrb.TimeSeriesView(origin="plots/right/angle", name="right wheel angle [rad]"),
+                    rrb.TimeSeriesView(origin="plots", contents=["plots/left/voltage", "plots/right/voltage"],
+                                       name="terminal voltage [V]"),
+                ),
+                column_shares=[3, 2],
+            ),
+            rrb.TimePanel(timeline="sim_time"),
+            collapse_panels=True,
+        )
+    return _BLUEPRINT
+
+
+def write_blueprint(path) -> Path:
+    """Write the default viewer layout as a rerun blueprint (.rbl) for the ``wmr-sim`` recordings.
+
+    ``rerun FILE.rrd layout.rbl`` opens a recording with it; ``wmr-sim replay`` does so itself.
+    """
+    path = Path(path)
+    _blueprint().save(APP_ID, str(path))
     return path
 
 
@@ -222,13 +265,15 @@ def rerun_binary() -> str:
                       "reinstall with pip install rerun-sdk")
 
 
-def replay_command(path, web: bool = False, port: int = 9876, web_viewer_port: int = 9090) -> list[str]:
-    """The rerun command line that opens ``path`` (web: served on 127.0.0.1 only)."""
+def replay_command(path, web: bool = False, port: int = 9876, web_viewer_port: int = 9090,
+                   blueprint=None) -> list[str]:
+    """The rerun command line that opens ``path`` (web: served on 127.0.0.1 only), with a layout file."""
     exe = rerun_binary()
+    files = [str(path)] + ([str(blueprint)] if blueprint is not None else [])
     if web:
         return [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(port),
-                "--web-viewer-port", str(web_viewer_port), str(path)]
-    return [exe, str(path)]
+                "--web-viewer-port", str(web_viewer_port), *files]
+    return [exe, *files]
 
 
 def _port(name: str, v: int) -> int:
@@ -246,8 +291,13 @@ def cmd_replay(a) -> int:
         head = f.read(4)
     if head[:3] != b"RRF":
         raise ConfigError(f"replay: {p} is not a rerun recording (.rrd); got a file starting with {head!r}")
-    cmd = replay_command(p, web=a.web, port=_port("port", a.port), web_viewer_port=_port("web-viewer-port",
-                                                                                      a.web_viewer_port))
+    port, wport = _port("port", a.port), _port("web-viewer-port", a.web_viewer_port)
+    with tempfile.TemporaryDirectory(prefix="wmr-sim-replay-") as tmp:
+        bp = write_blueprint(Path(tmp) / "wmr-sim.rbl")
+        return _run_viewer(replay_command(p, web=a.web, port=port, web_viewer_port=wport, blueprint=bp), a, p)
+
+
+def _run_viewer(cmd: list[str], a, p: Path) -> int:
     if a.web:
         print(f"serving {p} on http://127.0.0.1:{a.web_viewer_port} (gRPC 127.0.0.1:{a.port}); "
               f"Ctrl-C to stop", file=sys.stderr, flush=True)
@@ -255,6 +305,13 @@ def cmd_replay(a) -> int:
         proc = subprocess.Popen(cmd)
     except OSError as exc:
         raise ReplayError(f"replay: cannot start {cmd[0]}: {exc.strerror or exc}") from None
+
+    def _term(signum, frame):     # `kill PID` of this command must not leave the viewer or server running
+        raise KeyboardInterrupt
+
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGTERM, _term)
     try:
         return proc.wait()
     except KeyboardInterrupt:
@@ -265,6 +322,9 @@ def cmd_replay(a) -> int:
             proc.kill()
             proc.wait()
         return 130
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 def add_replay_parser(sub) -> None:
