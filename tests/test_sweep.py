@@ -363,9 +363,13 @@ plant.timestep = [0.001, 0.05]
     assert traces == {rows[(1.0, 0.001)]["run_id"]}
     text = (tmp_path / "o" / "summary.csv").read_text()
     assert "gpc,rise_time_s,4,1,3," in text
-    # Failed runs are finished: --resume does not rerun them.
+    # Failed runs are finished: --resume does not rerun them; --retry-failed does, and only them.
     again = run_sweep(spec, tmp_path / "o", executor="inline", resume=True, show_progress=False)
     assert again.ran == 0
+    retry = run_sweep(spec, tmp_path / "o", executor="inline", resume=True, retry_failed=True,
+                      show_progress=False)
+    assert (retry.skipped, retry.ran, retry.failed) == (1, 3, 3)
+    assert len(_rows(tmp_path / "o")) == 4
 
 
 def _start(args, cwd):

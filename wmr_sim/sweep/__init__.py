@@ -38,8 +38,11 @@ def cmd_sweep(a) -> int:
         if len(runs) > a.dry_run_show:
             print(f"  ... {len(runs) - a.dry_run_show} more")
         return 0
+    if a.retry_failed and not a.resume:
+        from ..errors import ConfigError
+        raise ConfigError("--retry-failed: only with --resume (it reruns the failed runs of a stored sweep)")
     res = run_sweep(spec, a.out, executor=a.executor, workers=a.workers, resume=a.resume,
-                    show_progress=not a.quiet)
+                    retry_failed=a.retry_failed, show_progress=not a.quiet)
     print(f"sweep {spec.name}: {res.total} runs; {res.skipped} already stored, {res.ran} run now "
           f"({res.ok} ok, {res.failed} failed) in {res.elapsed_s:.1f} s"
           + (f", {res.rate_per_min:.0f} runs/min" if res.ran else "") + f" on {res.executor}")
@@ -68,6 +71,7 @@ def add_sweep_parser(sub) -> None:
                    help="worker processes (default: the number of CPUs; ignored for dask://)")
     s.add_argument("--out", default=None, metavar="DIR", help="result folder (default out/sweeps/<name>)")
     s.add_argument("--resume", action="store_true", help="skip the runs already stored in --out")
+    s.add_argument("--retry-failed", action="store_true", help="with --resume: run the stored failed runs again")
     s.add_argument("--dry-run", action="store_true", help="validate the spec and list its runs; run nothing")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_sweep, dry_run_show=10)

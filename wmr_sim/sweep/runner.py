@@ -405,7 +405,8 @@ class SweepResult:
 
 
 def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = None, *, executor: str = "local",
-              workers: int | None = None, resume: bool = False, show_progress: bool | None = True,
+              workers: int | None = None, resume: bool = False, retry_failed: bool = False,
+              show_progress: bool | None = True,
               batch_size: int | None = None, progress_file=None) -> SweepResult:
     """Run every run of ``spec`` not yet stored in ``out``; see the module docstring.
 
@@ -422,6 +423,8 @@ def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = No
         Worker processes (default: the number of CPUs); ignored for dask://.
     resume : bool
         Skip the runs already stored (keyed by the hash of their configuration).
+    retry_failed : bool
+        With ``resume``: run the stored failed runs again (their rows are replaced).
     show_progress : bool
         Progress bar on a terminal, a line per 10 % otherwise; False: silent.
     batch_size : int, optional
@@ -441,7 +444,11 @@ def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = No
                           f"(finished runs are kept) or choose another --out")
     if resume:
         store.remove_stale_temporaries()
-    done = store.stored_ids() if resume else set()
+    done = set()
+    if resume:
+        t = store.read_runs()
+        done = {r["run_id"] for r in t.select(["run_id", "status"]).to_pylist()
+                if not (retry_failed and r["status"] == "failed")} if t.num_rows else set()
     todo = [r for r in runs if r["run_id"] not in done]
     res = SweepResult(out=out, total=len(runs), skipped=len(runs) - len(todo), executor=executor)
 
