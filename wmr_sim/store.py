@@ -25,11 +25,11 @@ import os
 import tempfile
 import time
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Iterator
 
 import numpy as np
 
-from .errors import ConfigError, WmrSimError
+from .errors import WmrSimError
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
            "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
@@ -326,15 +326,3 @@ def _conform(t, schema):
             cols.append(t.column(name))
             fields.append(t.schema.field(name))
     return pa.Table.from_arrays(cols, schema=pa.schema(fields))
-
-
-def iter_rows(table) -> Iterable[dict]:
-    """Rows of a pyarrow table as dicts."""
-    return table.to_pylist()
-
-
-def check_writable_dir(path: str | os.PathLike) -> Path:
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"--out: expected a folder, got an existing file {p}")
-    return p

@@ -53,7 +53,7 @@ from .spec import Spec, expand, load_spec, parameters
 from .worker import METRIC_NAMES, NONDETERMINISTIC, WHEEL_METRICS, plant_key, run_batch, worker_init
 
 __all__ = ["run_sweep", "SweepResult", "ExecutorError", "make_batches", "row_schema", "summarise",
-           "format_summary", "provenance", "parse_executor"]
+           "format_summary", "provenance", "parse_executor", "NONDETERMINISTIC"]
 
 log = logging.getLogger(__name__)
 
@@ -559,8 +559,3 @@ def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
             res.failed += 1
     bar.update(len(results))
     res.timeline.append((time.perf_counter() - res.t_start, res.ran))
-
-
-def nondeterministic_columns() -> tuple[str, ...]:
-    """Row columns that depend on the machine's speed, not on the model."""
-    return NONDETERMINISTIC

@@ -476,8 +476,7 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
             if head in CONTROLLER_NAMES and head not in ctrls:
                 raise ConfigError(f"{source}: [{table}] {path}: controller {head!r} is not in this sweep "
                                   f"(controllers: {ctrls}); add it to [grid] controller or remove the key")
-    runs = expand(spec)           # also checks the plant/model combinations and the set points
-    spec._nruns = len(runs)
+    expand(spec)                  # also checks the plant/model combinations and the set points
     return spec
 
 
