@@ -157,3 +157,36 @@ def test_setpoint_generators():
         step(1.0, 10.0, 4.0)
     with pytest.raises(ConfigError, match="amplitude"):
         step(float("nan"))
+
+
+def test_coupled_controller_interface_and_wheel_disturbance():
+    class Coupled:
+        """u = kp (r - y) on each wheel plus a cross term on the difference (a coupled law)."""
+
+        mimo = True
+        preview = 1
+        ts = 0.01
+        fallbacks = 0
+
+        def reset(self, y0=0.0, u0=0.0):
+            self.calls = 0
+
+        def step2(self, yl, yr, rl, rr):
+            self.calls += 1
+            el, er = rl[0] - yl, rr[0] - yr
+            return 8 * el + 4 * (el - er), 8 * er + 4 * (er - el)
+
+    c = Coupled()
+    n = 300
+    torque = np.zeros((n, 2))
+    torque[100:, 0] = -0.3                       # braking torque on the left wheel only
+    tr = run_closed_loop(MujocoPlant(), c, np.full(n, 1.0), disturbance=torque)
+    assert c.calls == n and tr.fallbacks.shape == (1,)
+    # The left wheel is held back while it is braked; both end near the set point (P + cross terms).
+    assert tr.theta[150, 0] < tr.theta[150, 1]
+    with pytest.raises(ConfigError, match="disturbance"):
+        run_closed_loop(LinearPlant(), [PropController(), PropController()], np.zeros(10),
+                        disturbance=np.zeros((10, 2)))
+    with pytest.raises(ConfigError, match="disturbance"):
+        run_closed_loop(MujocoPlant(), [PropController(), PropController()], np.zeros(10),
+                        disturbance=np.zeros((9, 2)))

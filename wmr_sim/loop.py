@@ -57,7 +57,7 @@ class Trace:
     energy : (N, 2) cumulative electrical energy, integral of U i dt [J] (nan on the linear plant)
     pose : (N, 3) frame x [m], y [m], yaw [rad]
     step_us : (N,) wall time of the two controller steps at each sample [us]
-    fallbacks : (2,) QP fallbacks applied per wheel
+    fallbacks : (2,) QP fallbacks applied per wheel's controller ((1,) for a coupled law)
     """
 
     t: np.ndarray
@@ -123,16 +123,18 @@ def control_substeps(control_period: float, timestep: float) -> int:
 
 def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = 0.01,
                     friction_ff: float | None = None, reset: bool = True,
-                    record_bodies: bool = False) -> Trace:
-    """Run ``controllers`` (one per wheel) against ``plant`` over the ``reference`` samples.
+                    record_bodies: bool = False, disturbance=None) -> Trace:
+    """Run ``controllers`` (one per wheel, or one coupled law) against ``plant`` over the ``reference``.
 
     Parameters
     ----------
     plant : Plant
         :class:`~wmr_sim.plants.MujocoPlant` or :class:`~wmr_sim.plants.LinearPlant`.
-    controllers : sequence of two controllers
-        Objects with ``reset()``, ``step(y, r_preview) -> float``, ``preview`` (int >= 1)
-        and optionally ``ts`` (checked against ``control_period``) and ``fallbacks``.
+    controllers : sequence of two controllers, or one coupled (MIMO) controller
+        Per wheel: objects with ``reset()``, ``step(y, r_preview) -> float``, ``preview``
+        (int >= 1) and optionally ``ts`` (checked against ``control_period``) and
+        ``fallbacks``. A coupled law has ``mimo = True`` and
+        ``step2(y_left, y_right, r_left_preview, r_right_preview) -> (u_left, u_right)``.
     reference : array_like, shape (N, 2) or (N,)
         Wheel-angle set points [rad] at t_k = k * control_period; a 1-D array is used for both wheels.
     control_period : float
@@ -144,6 +146,9 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
         Reset the plant and the controllers first (default True).
     record_bodies : bool
         Also record the world pose of every body at each sample (for 3D recordings).
+    disturbance : array_like, shape (N, 2), optional
+        External torque [N m] on each wheel joint, held over each control period
+        (e.g. a friction patch under one wheel); MuJoCo plant only.
 
     Returns
     -------
@@ -158,8 +163,11 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     if not np.all(np.isfinite(ref)):
         bad = np.argwhere(~np.isfinite(ref))[0]
         raise ConfigError(f"reference: expected finite set points, got {ref[tuple(bad)]} at sample {bad[0]}")
-    if len(controllers) != 2:
-        raise ConfigError(f"controllers: expected one per wheel (2), got {len(controllers)}")
+    mimo = bool(getattr(controllers, "mimo", False))
+    if mimo:
+        controllers = [controllers]
+    elif len(controllers) != 2:
+        raise ConfigError(f"controllers: expected one per wheel (2) or one coupled law, got {len(controllers)}")
     for c in controllers:
         ts = getattr(c, "ts", control_period)
         if abs(ts - control_period) > 1e-12:
@@ -175,8 +183,16 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     ref_ext = np.vstack([ref, np.repeat(ref[-1:], npre, axis=0)])
     rl = np.ascontiguousarray(ref_ext[:, 0])
     rr = np.ascontiguousarray(ref_ext[:, 1])
-    pl, pr = int(controllers[0].preview), int(controllers[1].preview)
-    cl, cr = controllers
+    pl, pr = int(controllers[0].preview), int(controllers[-1].preview)
+    cl, cr = controllers[0], controllers[-1]
+    dist = None
+    if disturbance is not None:
+        dist = np.asarray(disturbance, dtype=float)
+        if dist.shape != ref.shape or not np.all(np.isfinite(dist)):
+            raise ConfigError(f"disturbance: expected finite wheel torques of shape {ref.shape}, "
+                              f"got shape {np.shape(disturbance)}")
+        if not hasattr(plant, "set_disturbance"):
+            raise ConfigError(f"disturbance: the {plant.name} plant takes no external torque")
     names = plant.body_names if record_bodies else ()
     out = Sample(n, len(names))
     u = np.zeros((n, 2))
@@ -196,8 +212,11 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             if names:
                 plant.sample_bodies(out, k)
             t0 = clock()
-            ul = cl.step(y[k, 0], rl[k:k + pl])
-            ur = cr.step(y[k, 1], rr[k:k + pr])
+            if mimo:
+                ul, ur = cl.step2(y[k, 0], y[k, 1], rl[k:k + pl], rr[k:k + pr])
+            else:
+                ul = cl.step(y[k, 0], rl[k:k + pl])
+                ur = cr.step(y[k, 1], rr[k:k + pr])
             step_ns[k] = clock() - t0
             if not (isfinite(ul) and isfinite(ur)):
                 raise InputError(f"controller output at t = {k * control_period:.3f} s: expected finite "
@@ -214,6 +233,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             volt[k, 0] = vl
             volt[k, 1] = vr
             plant.set_voltage(vl, vr)
+            if dist is not None:
+                plant.set_disturbance(dist[k, 0], dist[k, 1])
             plant.advance(nsub)
 
     return Trace(

@@ -299,6 +299,12 @@ class MujocoPlant(Plant):
             c[self._act[0]] = left
             c[self._act[1]] = right
 
+    def set_disturbance(self, left: float, right: float) -> None:
+        """Hold external torques [N m] on the wheel joints (``qfrc_applied``) until the next call."""
+        q = self.data.qfrc_applied
+        q[self._wd[0]] = left
+        q[self._wd[1]] = right
+
     def advance(self, nstep: int) -> None:
         m, d = self.model, self.data
         qpos = d.qpos
