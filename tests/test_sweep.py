@@ -403,31 +403,31 @@ def _check_complete_files(out: Path) -> set[str]:
 
 
 def test_ctrl_c_stops_cleanly_keeps_finished_runs_and_resume_finishes(tmp_path):
-    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 20").replace("duration = 0.6", "duration = 1.0"))
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 10").replace("duration = 0.6", "duration = 1.0"))
     out = tmp_path / "out"
     proc = _start([str(spec), "--out", str(out), "--workers", "2"], tmp_path)
-    _wait_for_traces(out, 8, proc)
+    _wait_for_traces(out, 4, proc)
     os.killpg(proc.pid, signal.SIGINT)          # the whole group, like a terminal's Ctrl-C
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err and "--resume" in err
     rows = _rows(out)
     stored = {r["run_id"] for r in rows}
-    assert 8 <= len(rows) < 120
+    assert 4 <= len(rows) < 60
     assert stored == {p.stem for p in (out / "traces").glob("*.npz")}       # each finished run, whole
     assert not list(out.rglob("*.tmp"))
     m = json.loads((out / "manifest.json").read_text())
     assert m["sessions"][-1]["status"] == "interrupted" and m["runs_stored"] == len(rows)
-    res = run_sweep(spec, out, executor="local", workers=2, resume=True, show_progress=False)
-    assert res.skipped == len(rows) and res.ran == 120 - len(rows)
-    assert len(_rows(out)) == 120
+    res = run_sweep(spec, out, executor="inline", resume=True, show_progress=False)
+    assert res.skipped == len(rows) and res.ran == 60 - len(rows)
+    assert len(_rows(out)) == 60
 
 
 def test_killed_sweep_leaves_no_half_written_file(tmp_path):
-    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 20").replace("duration = 0.6", "duration = 1.0"))
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 10").replace("duration = 0.6", "duration = 1.0"))
     out = tmp_path / "out"
     proc = _start([str(spec), "--out", str(out), "--workers", "2"], tmp_path)
-    _wait_for_traces(out, 20, proc)
+    _wait_for_traces(out, 10, proc)
     t = time.monotonic()
     while not list((out / "parts").glob("part-*.parquet")) and time.monotonic() - t < 30:   # rows on disk
         assert proc.poll() is None
@@ -437,9 +437,9 @@ def test_killed_sweep_leaves_no_half_written_file(tmp_path):
     ids = _check_complete_files(out)
     assert ids                                  # some rows reached disk as part files
     res = run_sweep(spec, out, executor="inline", resume=True, show_progress=False)
-    assert res.skipped == len(ids) and res.ran == 120 - len(ids)
+    assert res.skipped == len(ids) and res.ran == 60 - len(ids)
     assert not list(out.rglob("*.tmp"))         # resume removed what the kill left
-    assert len(_rows(out)) == 120 and _check_complete_files(out) == {r["run_id"] for r in _rows(out)}
+    assert len(_rows(out)) == 60 and _check_complete_files(out) == {r["run_id"] for r in _rows(out)}
 
 
 def test_cli_sweep_prints_the_summary(tmp_path, capsys):

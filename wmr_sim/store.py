@@ -21,6 +21,7 @@ import contextlib
 import csv
 import io
 import json
+import math
 import os
 import tempfile
 import time
@@ -181,7 +182,7 @@ class ResultStore:
         self.schema = schema
         self._rows: list[dict] = []
         self._nparts = 0
-        self._last_flush = time.monotonic()
+        self._last_flush = -math.inf           # the first batch's rows go to disk at once
         self._session = f"{os.getpid()}-{time.time_ns()}"
         # Folders are created by the first write (atomic_path), so a sweep that fails to start leaves nothing.
 
