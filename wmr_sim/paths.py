@@ -1,0 +1,487 @@
+"""Reference paths for the robot's pose, and the two wheel-angle set points that follow them.
+
+A :class:`PlanarPath` is a curve in the ground plane sampled on a uniform
+arc-length grid (x, y, heading, curvature). :func:`path_setpoints` gives it
+a velocity profile and turns it into the two wheel-angle set points by
+differential-drive inverse kinematics, sampled at the control period so that
+the predictive controllers get their preview (the paper's "trajectory
+tracking of wheeled robots", left there for future work).
+
+Kinematics (unicycle, no slip; heading counter-clockwise, y to the left)
+-----------------------------------------------------------------------
+Centre speed v = ds/dt, yaw rate omega = v kappa(s). The wheel rims move at
+
+.. math::  v_{l} = v - \\omega b / 2, \\qquad v_{r} = v + \\omega b / 2
+
+(b: track width), so with the heading psi(s) = psi_0 + integral of kappa ds
+the wheel angles are, in closed form,
+
+.. math::  \\theta_{l,r}(s) = \\frac{s \\mp (b/2) (\\psi(s) - \\psi_0)}{r}
+
+(r: wheel radius). ``r`` and ``b`` come from the model
+(:class:`wmr_sim.model.RobotIndex`, e.g. ``plant.index``), never typed here.
+
+Velocity profile
+----------------
+On the arc-length grid the speed is the largest one that respects
+
+- the rim speed of the faster wheel: v (1 + |kappa| b/2) <= ``v_max``;
+- the lateral acceleration: v^2 |kappa| <= ``a_lat``;
+- the tangential acceleration of the faster rim: |dv/dt| (1 + |kappa| b/2) <= ``a_max``,
+  from rest to rest (forward and backward passes, constant acceleration per
+  grid interval, so the time and the position within an interval are exact).
+
+The rim acceleration also has a term v^2 (dkappa/ds) b/2 where the curvature
+changes; it is not bounded by the profile (:attr:`PathSetpoints.max_rim_accel`
+reports what it is); the rounded square's curvature ramps (clothoid transitions,
+``transition``) keep it finite.
+
+Paths
+-----
+:func:`figure_eight` (lemniscate of Gerono or Bernoulli), :func:`rounded_square`,
+:func:`circle`; every path is placed so that it starts at the robot's rest pose
+(0, 0, heading 0) unless ``start`` says otherwise. :func:`cross_track_error`
+measures the distance from robot positions to the path polyline.
+
+References
+----------
+Huynh, Verlinden, Vande Wouwer (2017), section 2 (set points from basic motion
+formulae; cornering gives the two wheels different set points) and section 8
+(trajectory tracking as future work). Lemniscate of Gerono: x = a sin t,
+y = a sin t cos t; of Bernoulli: x = a cos t / (1 + sin^2 t),
+y = a sin t cos t / (1 + sin^2 t) (e.g. Lawrence, "A Catalog of Special Plane
+Curves", Dover, 1972).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ConfigError
+
+__all__ = ["PlanarPath", "PathSetpoints", "figure_eight", "rounded_square", "circle", "path_setpoints",
+           "plant_path_setpoints", "cross_track_error", "DS"]
+
+#: Arc-length grid of the paths [m] (1 mm: chord sagitta below 1e-6 m at the 2 /m curvatures used here).
+DS = 1e-3
+
+
+def _num(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value):
+        raise ConfigError(f"{name}: expected a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(f"{name}: expected a value > 0, got {value!r}")
+    if nonneg and value < 0:
+        raise ConfigError(f"{name}: expected a value >= 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class PlanarPath:
+    """A ground-plane path on a uniform arc-length grid.
+
+    Attributes
+    ----------
+    name : str
+    s : (M,) arc length [m], 0 .. length, uniform step
+    x, y : (M,) position [m]
+    heading : (M,) tangent direction [rad], unwrapped (continuous)
+    curvature : (M,) signed curvature [1/m] (> 0: turning left)
+    closed : bool
+        The path ends where it starts (the last sample repeats the first position).
+    """
+
+    name: str
+    s: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    curvature: np.ndarray
+    closed: bool = False
+
+    @property
+    def length(self) -> float:
+        """Total arc length [m]."""
+        return float(self.s[-1])
+
+    def samples(self) -> np.ndarray:
+        """The path as (M, 3) samples of x [m], y [m], heading [rad]."""
+        return np.column_stack([self.x, self.y, self.heading])
+
+    @property
+    def polyline(self) -> np.ndarray:
+        """(M, 2) vertices x, y [m]."""
+        return np.column_stack([self.x, self.y])
+
+    def at(self, s) -> np.ndarray:
+        """(len(s), 4) x, y, heading, curvature at arc lengths ``s`` [m] (linear interpolation, clipped)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        return np.column_stack([np.interp(s, self.s, v) for v in (self.x, self.y, self.heading, self.curvature)])
+
+    def placed(self, start=(0.0, 0.0, 0.0)) -> "PlanarPath":
+        """The same path moved rigidly so that it starts at pose ``start`` = (x [m], y [m], heading [rad])."""
+        x0, y0, h0 = (_num(f"start[{i}]", v) for i, v in enumerate(start))
+        rot = h0 - float(self.heading[0])
+        c, s = math.cos(rot), math.sin(rot)
+        dx, dy = self.x - self.x[0], self.y - self.y[0]
+        return PlanarPath(self.name, self.s, x0 + c * dx - s * dy, y0 + s * dx + c * dy, self.heading + rot,
+                          self.curvature, self.closed)
+
+
+def _from_curvature(name: str, kappa_cells: np.ndarray, ds: float, closed: bool) -> PlanarPath:
+    """Integrate a curvature profile given per grid interval (cell i = [i ds, (i+1) ds]) into a path from (0, 0, 0).
+
+    Each cell is an exact circular arc with its curvature: heading change kappa_i ds,
+    chord ds sinc(dpsi / 2) along psi_i + dpsi / 2. The curvature reported at the
+    grid points is the mean of the two adjacent cells (the end cells at the ends,
+    or across the closure of a closed path).
+    """
+    kc = np.asarray(kappa_cells, dtype=float)
+    dpsi = kc * ds
+    psi = np.concatenate([[0.0], np.cumsum(dpsi)])
+    chord = ds * np.sinc(dpsi / (2 * math.pi))          # np.sinc(x) = sin(pi x) / (pi x)
+    mid = psi[:-1] + dpsi / 2
+    x = np.concatenate([[0.0], np.cumsum(chord * np.cos(mid))])
+    y = np.concatenate([[0.0], np.cumsum(chord * np.sin(mid))])
+    s = np.arange(len(kc) + 1) * ds
+    first, last = (0.5 * (kc[0] + kc[-1]),) * 2 if closed else (kc[0], kc[-1])
+    kappa = np.concatenate([[first], 0.5 * (kc[1:] + kc[:-1]), [last]])
+    return PlanarPath(name, s, x, y, psi, kappa, closed)
+
+
+def circle(radius: float = 0.5, turns: float = 1.0, *, start=(0.0, 0.0, 0.0), ds: float = DS) -> PlanarPath:
+    """A circle of ``radius`` [m] driven counter-clockwise (``turns`` > 0) or clockwise (< 0)."""
+    R = _num("radius", radius, positive=True)
+    n_turns = _num("turns", turns)
+    if n_turns == 0:
+        raise ConfigError("turns: expected a non-zero number of turns, got 0")
+    L = 2 * math.pi * R * abs(n_turns)
+    n = max(2, int(round(L / ds)))
+    kappa = np.full(n, math.copysign(1.0 / R, n_turns))
+    closed = abs(n_turns - round(n_turns)) < 1e-12
+    return _from_curvature(f"circle R={R:g} m", kappa, L / n, closed).placed(start)
+
+
+def rounded_square(side: float = 1.0, corner_radius: float = 0.2, transition: float = 0.1, *,
+                   start=(0.0, 0.0, 0.0), ds: float = DS) -> PlanarPath:
+    """A square of ``side`` [m] with rounded corners, driven once counter-clockwise.
+
+    Starts at the middle of an edge. With ``transition`` = 0 the corners are
+    quarter circles of ``corner_radius`` and the length is
+    4 (side - 2 corner_radius) + 2 pi corner_radius. With ``transition`` > 0 [m]
+    the curvature is the moving average of that profile over ``transition``: it
+    ramps linearly into and out of each corner (clothoid transitions, no
+    step in yaw rate); the length, the quarter turn per corner and the closure
+    are unchanged, the corners cut slightly inside the arcs.
+    """
+    a = _num("side", side, positive=True)
+    rc = _num("corner_radius", corner_radius, positive=True)
+    w = _num("transition", transition, nonneg=True)
+    if 2 * rc > a:
+        raise ConfigError(f"corner_radius: expected at most side / 2 = {a / 2:g} m, got {rc:g} m")
+    straight, arc = a - 2 * rc, math.pi * rc / 2
+    if w > (min(arc, straight) if straight > 0 else arc):
+        raise ConfigError(f"transition: expected at most the shorter of the straight ({straight:g} m) and the "
+                          f"corner arc ({arc:g} m), got {w:g} m")
+    quarter = straight + arc
+    L = 4 * quarter
+    n = max(8, 4 * int(round(quarter / ds)))          # a whole number of grid cells per quarter
+    h = L / n
+    s = np.arange(n + 1) * h
+    # Curvature of each cell: 1/rc times the part of the cell on a corner arc (exact cell averages,
+    # so each corner turns by exactly pi/2 whatever the grid).
+    starts = straight / 2 + quarter * np.arange(4)
+    on_arc = np.sum(np.clip(s[:, None] - starts[None, :], 0.0, arc), axis=1)   # arc length within [0, s]
+    kappa = np.diff(on_arc) / h / rc
+    if w > 0:
+        # Circular moving average over a window of m cells: linear curvature ramps (clothoids) of
+        # length w into and out of each corner; the sum, hence the quarter turn per corner, is kept.
+        m = 2 * int(round(w / (2 * h))) + 1         # odd: the window is centred on its cell
+        c = np.concatenate([[0.0], np.cumsum(np.concatenate([kappa, kappa, kappa]))])
+        i = np.arange(n) + n
+        lo = i - m // 2
+        kappa = (c[lo + m] - c[lo]) / m
+    name = f"rounded square {a:g} m, corners R={rc:g} m" + (f", transitions {w:g} m" if w > 0 else "")
+    return _from_curvature(name, kappa, h, True).placed(start)
+
+
+def _gerono(t: np.ndarray, a: float):
+    st, ct = np.sin(t), np.cos(t)
+    x, y = a * st, a * st * ct
+    dx, dy = a * ct, a * np.cos(2 * t)
+    ddx, ddy = -a * st, -2 * a * np.sin(2 * t)
+    return x, y, dx, dy, ddx, ddy
+
+
+def _bernoulli(t: np.ndarray, a: float):
+    # Parameter shifted by pi/2 so that t = 0 is the crossing point.
+    # x = -a sin t / (1 + cos^2 t), y = -a sin t cos t / (1 + cos^2 t)
+    st, ct = np.sin(t), np.cos(t)
+    den = 1 + ct * ct
+    x, y = -a * st / den, -a * st * ct / den
+    # Derivatives by the quotient rule, written out.
+    dden = -2 * st * ct
+    nx, ny = -a * st, -a * st * ct
+    dnx, dny = -a * ct, -a * np.cos(2 * t)
+    dx = (dnx * den - nx * dden) / den ** 2
+    dy = (dny * den - ny * dden) / den ** 2
+    ddden = -2 * np.cos(2 * t)
+    ddnx, ddny = a * st, 2 * a * np.sin(2 * t)
+    ddx = ((ddnx * den - nx * ddden) * den - 2 * (dnx * den - nx * dden) * dden) / den ** 3
+    ddy = ((ddny * den - ny * ddden) * den - 2 * (dny * den - ny * dden) * dden) / den ** 3
+    return x, y, dx, dy, ddx, ddy
+
+
+def figure_eight(width: float = 1.0, kind: str = "bernoulli", *, start=(0.0, 0.0, 0.0), ds: float = DS,
+                 n_param: int = 200_000) -> PlanarPath:
+    """A figure-eight ``width`` [m] across, driven once from its crossing point.
+
+    ``kind`` "bernoulli" (default): the lemniscate of Bernoulli of half-width
+    a = width / 2, curvature 3 rho / a^2 at distance rho from the crossing (3 / a at the
+    tips); "gerono": x = a sin t, y = a sin t cos t (height a, radius of curvature a at
+    the tips but a / 4 at the tops of the lobes). The first lobe is driven clockwise, the second
+    counter-clockwise, so the heading ends where it started. The curve is
+    resampled at uniform arc length (``s(t)`` by the trapezoidal rule on
+    ``n_param`` parameter steps); position, heading and curvature are evaluated
+    from the closed-form derivatives at the resampled parameters.
+    """
+    w = _num("width", width, positive=True)
+    curves = {"gerono": _gerono, "bernoulli": _bernoulli}
+    if kind not in curves:
+        raise ConfigError(f"kind: expected one of {sorted(curves)}, got {kind!r}")
+    f = curves[kind]
+    a = w / 2
+    t = np.linspace(0.0, 2 * math.pi, int(n_param) + 1)
+    _, _, dx, dy, _, _ = f(t, a)
+    speed = np.hypot(dx, dy)
+    st = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t))])
+    L = float(st[-1])
+    n = max(8, int(round(L / ds)))
+    s = np.linspace(0.0, L, n + 1)
+    tt = np.interp(s, st, t)
+    x, y, dx, dy, ddx, ddy = f(tt, a)
+    x[-1], y[-1] = x[0], y[0]
+    heading = np.unwrap(np.arctan2(dy, dx))
+    kappa = (dx * ddy - dy * ddx) / np.hypot(dx, dy) ** 3
+    return PlanarPath(f"figure-eight ({kind}) {w:g} m", s, x, y, heading, kappa, True).placed(start)
+
+
+@dataclass
+class PathSetpoints:
+    """A path with its velocity profile and wheel set points, sampled at the control period.
+
+    Attributes
+    ----------
+    t : (N,) time [s], ``ts`` apart
+    wheels : (N, 2) left and right wheel-angle set points [rad]
+    pose : (N, 3) planned pose x [m], y [m], heading [rad] of the wheel-axle midpoint
+    s : (N,) planned arc length [m]
+    v : (N,) planned centre speed [m/s]
+    omega : (N,) planned yaw rate [rad/s]
+    path : PlanarPath
+    t_start, t_end : float
+        When the motion starts (after the rest lead-in) and ends (before the hold) [s].
+    wheel_radius, track_width : float
+        The r and b [m] the set points were computed with.
+    limits : dict
+        ``v_max`` [m/s], ``a_max`` [m/s^2], ``a_lat`` [m/s^2].
+    """
+
+    t: np.ndarray
+    wheels: np.ndarray
+    pose: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    path: PlanarPath
+    t_start: float
+    t_end: float
+    wheel_radius: float
+    track_width: float
+    limits: dict = field(default_factory=dict)
+
+    @property
+    def ts(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def rim_speed(self) -> np.ndarray:
+        """(N, 2) planned rim speeds v -+ omega b / 2 [m/s]."""
+        hb = self.track_width / 2
+        return np.column_stack([self.v - self.omega * hb, self.v + self.omega * hb])
+
+    @property
+    def max_rim_speed(self) -> float:
+        return float(np.max(np.abs(self.rim_speed)))
+
+    @property
+    def max_rim_accel(self) -> float:
+        """Largest rim acceleration of the sampled set points [m/s^2] (second differences of the wheel angles)."""
+        acc = np.diff(self.wheels, n=2, axis=0) * self.wheel_radius / self.ts ** 2
+        return float(np.max(np.abs(acc))) if len(acc) else 0.0
+
+
+def _speed_profile(kappa: np.ndarray, ds: float, hb: float, v_max: float, a_max: float, a_lat: float):
+    """Speed on the arc-length grid: limits, then forward and backward acceleration passes, rest to rest."""
+    k = np.abs(kappa)
+    gain = 1.0 + k * hb                                   # faster rim speed / centre speed
+    with np.errstate(divide="ignore"):
+        v_lat = np.where(k > 0, np.sqrt(a_lat / np.where(k > 0, k, 1.0)), np.inf)
+    v_lim = np.minimum(v_max / gain, v_lat)
+    acc = a_max / gain                                    # centre acceleration bound of each interval
+    n = len(k)
+    v = v_lim.copy()
+    v[0] = 0.0
+    for i in range(n - 1):                                # forward: accelerate no faster than allowed
+        a = min(acc[i], acc[i + 1])
+        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2 * a * ds))
+    v[-1] = 0.0
+    for i in range(n - 2, -1, -1):                        # backward: brake in time
+        a = min(acc[i], acc[i + 1])
+        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2 * a * ds))
+    return v
+
+
+def path_setpoints(path: PlanarPath, wheel_radius: float, track_width: float, *, v_max: float = 0.3,
+                   a_max: float = 0.6, a_lat: float = 0.6, t0: float = 0.5, hold: float = 1.0,
+                   ts: float = 0.01) -> PathSetpoints:
+    """Velocity profile along ``path`` and the two wheel-angle set points, sampled every ``ts`` [s].
+
+    Parameters
+    ----------
+    path : PlanarPath
+        Where the wheel-axle midpoint should go (placed at the robot's start pose).
+    wheel_radius, track_width : float
+        r and b [m], from the model (``plant.index``); see :func:`plant_path_setpoints`.
+    v_max : float
+        Rim speed limit of the faster wheel [m/s].
+    a_max : float
+        Tangential acceleration limit of the faster rim [m/s^2].
+    a_lat : float
+        Lateral (centripetal) acceleration limit [m/s^2].
+    t0, hold : float
+        Rest before the motion and hold at the end [s].
+    ts : float
+        Sample period [s] (the control period).
+
+    Returns
+    -------
+    PathSetpoints
+        Wheel angles are relative to the start: theta_{l,r} = (s -+ (b/2)(psi - psi_0)) / r.
+    """
+    r = _num("wheel_radius", wheel_radius, positive=True)
+    b = _num("track_width", track_width, positive=True)
+    v_max = _num("v_max", v_max, positive=True)
+    a_max = _num("a_max", a_max, positive=True)
+    a_lat = _num("a_lat", a_lat, positive=True)
+    t0 = _num("t0", t0, nonneg=True)
+    hold = _num("hold", hold, nonneg=True)
+    ts = _num("ts", ts, positive=True)
+    if not isinstance(path, PlanarPath):
+        raise ConfigError(f"path: expected a PlanarPath, got {type(path).__name__}")
+    ds = float(path.s[1] - path.s[0])
+    vg = _speed_profile(path.curvature, ds, b / 2, v_max, a_max, a_lat)
+    # Constant acceleration over each interval: dt = 2 ds / (v_i + v_i+1), a_i = (v_i+1^2 - v_i^2) / (2 ds).
+    dt = 2 * ds / (vg[1:] + vg[:-1])
+    tg = np.concatenate([[0.0], np.cumsum(dt)])
+    ag = (vg[1:] ** 2 - vg[:-1] ** 2) / (2 * ds)
+    T = float(tg[-1])
+    nmove = int(math.ceil(T / ts - 1e-9))
+    tm = np.arange(nmove + 1) * ts
+    i = np.clip(np.searchsorted(tg, tm, side="right") - 1, 0, len(dt) - 1)
+    tau = tm - tg[i]
+    s = np.minimum(path.s[i] + vg[i] * tau + 0.5 * ag[i] * tau * tau, path.length)
+    v = np.clip(vg[i] + ag[i] * tau, 0.0, None)
+    s[-1], v[-1] = path.length, 0.0
+    geo = path.at(s)
+    psi0 = float(path.heading[0])
+    dpsi = geo[:, 2] - psi0
+    wl = (s - b / 2 * dpsi) / r
+    wr = (s + b / 2 * dpsi) / r
+    omega = v * geo[:, 3]
+    n0, nh = int(round(t0 / ts)), int(round(hold / ts))
+
+    def pad(a, first, last):
+        return np.concatenate([np.repeat(first[None], n0, axis=0), a, np.repeat(last[None], nh, axis=0)])
+
+    wheels = pad(np.column_stack([wl, wr]), np.zeros(2), np.array([wl[-1], wr[-1]]))
+    pose = pad(geo[:, :3], geo[0, :3], geo[-1, :3])
+    return PathSetpoints(
+        t=np.arange(len(wheels)) * ts, wheels=wheels, pose=pose,
+        s=np.concatenate([np.zeros(n0), s, np.full(nh, s[-1])]),
+        v=np.concatenate([np.zeros(n0), v, np.zeros(nh)]),
+        omega=np.concatenate([np.zeros(n0), omega, np.zeros(nh)]),
+        path=path, t_start=n0 * ts, t_end=(n0 + nmove) * ts, wheel_radius=r, track_width=b,
+        limits={"v_max": v_max, "a_max": a_max, "a_lat": a_lat})
+
+
+def plant_path_setpoints(plant, path: PlanarPath, **kw) -> PathSetpoints:
+    """:func:`path_setpoints` with the wheel radius and track width of ``plant``'s model (``plant.index``)."""
+    ix = plant.index
+    return path_setpoints(path, ix.wheel_radius, ix.track_width, **kw)
+
+
+def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 0.005,
+                      chunk: int = 512) -> np.ndarray:
+    """Distance [m] from each point of ``xy`` to the path polyline.
+
+    Parameters
+    ----------
+    path : PlanarPath or array_like (M, >=2)
+        The path, or its vertices (x, y in the first two columns).
+    xy : array_like (N, >=2)
+        Points, e.g. the robot's position ``trace.pose[:, :2]``.
+    signed : bool
+        Positive when the point lies to the left of the path's direction at the
+        nearest segment, negative to its right (True); or the plain distance.
+
+    Returns
+    -------
+    (N,) ndarray
+        The distance to the nearest point of the polyline (a closed path
+        includes its closing segment). Where the path crosses itself (the
+        figure-eight) it is the distance to the nearer branch.
+    """
+    if isinstance(path, PlanarPath):
+        V = path.polyline
+        if spacing is not None:
+            h = float(path.s[1] - path.s[0])
+            k = max(1, int(_num("spacing", spacing, positive=True) / h))
+            V = np.vstack([V[::k], V[-1:]]) if (len(V) - 1) % k else V[::k]
+        closed = path.closed
+    else:
+        V = np.asarray(path, dtype=float)
+        if V.ndim != 2 or V.shape[1] < 2 or len(V) < 2:
+            raise ConfigError(f"path: expected a PlanarPath or vertices of shape (M >= 2, >= 2), got {V.shape}")
+        V = V[:, :2]
+        closed = False
+    if closed and np.hypot(*(V[-1] - V[0])) > 1e-12:
+        V = np.vstack([V, V[:1]])
+    P = np.asarray(xy, dtype=float)
+    if P.ndim != 2 or P.shape[1] < 2:
+        raise ConfigError(f"xy: expected points of shape (N, >= 2), got {P.shape}")
+    P = P[:, :2]
+    A = V[:-1]
+    D = V[1:] - A
+    keep = np.hypot(D[:, 0], D[:, 1]) > 0
+    A, D = A[keep], D[keep]
+    dd = np.einsum("ij,ij->i", D, D)
+    out = np.empty(len(P))
+    for j in range(0, len(P), chunk):
+        p = P[j:j + chunk]
+        rx = p[:, None, 0] - A[None, :, 0]
+        ry = p[:, None, 1] - A[None, :, 1]
+        u = np.clip((rx * D[None, :, 0] + ry * D[None, :, 1]) / dd[None, :], 0.0, 1.0)
+        ex, ey = rx - u * D[None, :, 0], ry - u * D[None, :, 1]
+        d2 = ex * ex + ey * ey
+        k = np.argmin(d2, axis=1)
+        rows = np.arange(len(p))
+        dist = np.sqrt(d2[rows, k])
+        if signed:
+            cross = D[k, 0] * ry[rows, k] - D[k, 1] * rx[rows, k]
+            dist = np.where(cross < 0, -dist, dist)
+        out[j:j + chunk] = dist
+    return out
