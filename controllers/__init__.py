@@ -6,10 +6,16 @@ or ``wmr_sim``.
 Public API
 ----------
 ``build(name, params, model=None)``
-    A controller by name ("pid", "gpc", "lqmpc") and tuning (see
+    A controller by name ("pid", "gpc", "lqmpc", "lqmpc-mimo") and tuning (see
     :mod:`controllers.registry`); ``parse_params`` converts CLI strings.
+    ``is_mimo(name)``: the law is ONE coupled controller for both wheels;
+    ``build_loop(name, params)``: one coupled law or a list of two, as
+    ``wmr_sim.loop.run_closed_loop`` takes them.
 ``PID``, ``GPC``, ``LQMPC``
     The laws (Eqs. 6-7, 8-24, 25-47); ``Controller`` is their interface.
+``LQMPCMIMO``
+    Coupled LQ-MPC of both wheels with a heading weight ``wh`` (beyond the paper);
+    ``GPC(tpole=...)`` is GPC with Clarke's T-filter.
 ``pid_phase_margin``, ``nichols_chart``
     The PID loop analysis (Fig. 8).
 ``GPC.open_loop_prediction``
@@ -21,15 +27,17 @@ from .base import Controller
 from .errors import ControllerError, SolverError, TuningError
 from .gpc import GPC, carima, prediction_matrices, preview_map
 from .lqmpc import LQMPC, autonomous_model, lqmpc_design, mcas, steady_state_map
+from .lqmpc_mimo import LQMPCMIMO, heading_weight_matrix, lqmpc_mimo_design, mcas_mimo
 from .models import K_PAPER, TAU_PAPER, TS_PAPER, DiscreteModel, black_box_tf, discretise
 from .pid import PID, nichols_chart, pid_loop, pid_phase_margin, pid_tf
-from .registry import CONTROLLERS, PARAM_KINDS, build, defaults, parse_params, parse_value
+from .registry import CONTROLLERS, PARAM_KINDS, build, build_loop, defaults, is_mimo, parse_params, parse_value
 
 __all__ = [
     "Controller", "ControllerError", "SolverError", "TuningError",
     "DiscreteModel", "black_box_tf", "discretise", "K_PAPER", "TAU_PAPER", "TS_PAPER",
-    "PID", "GPC", "LQMPC", "build", "parse_params", "parse_value", "defaults", "CONTROLLERS", "PARAM_KINDS",
+    "PID", "GPC", "LQMPC", "LQMPCMIMO", "build", "build_loop", "is_mimo", "parse_params", "parse_value", "defaults", "CONTROLLERS", "PARAM_KINDS",
     "pid_tf", "pid_loop", "pid_phase_margin", "nichols_chart",
     "carima", "prediction_matrices", "preview_map",
     "steady_state_map", "autonomous_model", "lqmpc_design", "mcas",
+    "heading_weight_matrix", "lqmpc_mimo_design", "mcas_mimo",
 ]

@@ -1,4 +1,4 @@
-"""Generalised predictive control (GPC) of the paper, unconstrained and constrained (Eqs. 8-24).
+r"""Generalised predictive control (GPC) of the paper, unconstrained and constrained (Eqs. 8-24).
 
 References
 ----------
@@ -7,7 +7,27 @@ Predictive Control Strategies to a Wheeled Mobile Robot", J. Intell. Robot.
 Syst., section 5, Eqs. (8)-(24). Notation of J. A. Rossiter, "Model-Based
 Predictive Control: A Practical Approach", CRC Press, 2003 (the paper's [7]).
 Clarke, Mohtadi, Tuffs (1987), "Generalized predictive control - Part I",
-Automatica 23(2).
+Automatica 23(2) (the T polynomial of the CARIMA model).
+
+T-filter (beyond the paper, its section 8)
+------------------------------------------
+Optional CARIMA noise model :math:`A y_k = b\,\Delta u_k + T \xi_k` with a monic
+T(z^-1), stable (roots inside the unit circle): :math:`T = (1 - t z^{-1})^m`
+(``tpole`` = t in [0, 1), ``tord`` = m) or a given polynomial (``tpoly``). The
+prediction uses the filtered data :math:`\tilde y = y / T`,
+:math:`\Delta\tilde u = \Delta u / T` (Clarke et al. 1987; Rossiter 2003, prediction with a T-filter):
+
+.. math::
+    \underrightarrow{y}_{k+1} = H \underrightarrow{\Delta u}_k
+    + \tilde P \underleftarrow{\Delta \tilde u}_{k-1} + \tilde Q \underleftarrow{\tilde y}_k,
+    \qquad \tilde P = C_T P - H_{full} H_T, \quad \tilde Q = C_T Q + H_T
+
+(:func:`tfilter_prediction_matrices`): H, and so the gain on the future
+reference, is unchanged. For data that obey the model exactly (no noise, no
+disturbance, no model error) both predictors are exact, so the closed loop
+is the same with and without T; T changes only how noise and disturbances
+reach the input (a low-pass T attenuates measurement noise at the cost of
+slower disturbance rejection).
 """
 from __future__ import annotations
 
@@ -21,11 +41,12 @@ from .errors import TuningError, check_bool, check_int, check_real
 from .models import DiscreteModel, discretise
 from .qp import SOLVERS, DenseQP
 
-__all__ = ["GPC", "GPC_DEFAULTS", "carima", "prediction_matrices", "preview_map"]
+__all__ = ["GPC", "GPC_DEFAULTS", "carima", "prediction_matrices", "preview_map", "t_polynomial",
+           "tfilter_prediction_matrices"]
 
-#: Paper defaults (section 5.2) and the 12 V supply.
+#: Paper defaults (section 5.2) and the 12 V supply; no T-filter (tpole = 0) as in the paper.
 GPC_DEFAULTS = {"ny": 28, "nu": 1, "na": 18, "lam": 1.0, "constrained": False, "umax": 12.0,
-                "dumax": None, "solver": "daqp"}
+                "dumax": None, "solver": "daqp", "tpole": 0.0, "tord": 1}
 
 
 def carima(model: DiscreteModel) -> tuple[np.ndarray, np.ndarray]:
@@ -99,6 +120,84 @@ def prediction_matrices(A: np.ndarray, b: np.ndarray, ny: int, nu: int):
     return H, P, Q
 
 
+def t_polynomial(tpole: float = 0.0, tord: int = 1, tpoly=None) -> np.ndarray:
+    """The monic T(z^-1) of the T-filter: ``(1 - tpole z^-1)^tord``, or ``tpoly`` if given.
+
+    Raises :class:`TuningError` naming the parameter for tpole outside [0, 1), tord < 1,
+    or a tpoly that is not finite, has T_0 = 0 (it is normalised to T_0 = 1), or has a
+    root on or outside the unit circle (an unstable filter).
+    """
+    if tpoly is not None:
+        if float(tpole) != 0.0:
+            raise TuningError(f"tpoly: give either tpole or tpoly, got tpole={tpole!r} and tpoly={tpoly!r}")
+        try:
+            T = np.atleast_1d(np.asarray(tpoly, dtype=float))
+        except (TypeError, ValueError):
+            raise TuningError(f"tpoly: expected a sequence of real coefficients [1, t1, ...], got {tpoly!r}") from None
+        if T.ndim != 1 or T.size < 1 or not np.all(np.isfinite(T)) or T[0] == 0.0:
+            raise TuningError(f"tpoly: expected finite coefficients [T0 != 0, t1, ...] in powers of z^-1, got {tpoly!r}")
+        T = np.trim_zeros(T / T[0], "b")
+        if T.size > 1 and np.max(np.abs(np.roots(T))) >= 1.0:
+            raise TuningError(f"tpoly: expected a stable filter (roots inside the unit circle), got {tpoly!r} "
+                              f"with root modulus {np.max(np.abs(np.roots(T))):.4g}")
+        return T
+    t = check_real("tpole", tpole, lo=0.0)
+    if t >= 1.0:
+        raise TuningError(f"tpole: expected a real number in [0, 1) (T-filter pole), got {t:g}")
+    m = check_int("tord", tord, lo=1, hi=20)
+    if t == 0.0:
+        return np.ones(1)
+    T = np.ones(1)
+    for _ in range(m):
+        T = np.convolve(T, [1.0, -t])
+    return T
+
+
+def tfilter_prediction_matrices(A, b, T, ny: int, nu: int):
+    r"""Prediction matrices with the T-filter: :math:`H, \tilde P, \tilde Q` on filtered past data.
+
+    .. math::
+        \underrightarrow{y}_{k+1} = H \underrightarrow{\Delta u}_k
+        + \tilde P [\Delta\tilde u_{k-1}, \ldots] + \tilde Q [\tilde y_k, \tilde y_{k-1}, \ldots]
+
+    with :math:`\tilde y = y/T`, :math:`\Delta\tilde u = \Delta u/T`. Derivation: the filtered
+    signals obey :math:`A \tilde y = b \Delta\tilde u` (+ white noise), so Eq. (12) predicts
+    :math:`\tilde y`; then :math:`y = C_T \underrightarrow{\tilde y} + H_T \underleftarrow{\tilde y}`,
+    :math:`\underrightarrow{\Delta\tilde u} = C_T^{-1}(\underrightarrow{\Delta u} - H_T
+    \underleftarrow{\Delta \tilde u})`, and :math:`C_T H_{full} C_T^{-1} = H_{full}` (lower
+    triangular Toeplitz matrices commute). With T = 1 these are H, P, Q of Eq. (12).
+
+    Returns
+    -------
+    H : (ny, nu), Pt : (ny, max(m - 1, nT)), Qt : (ny, max(n, nT))
+    """
+    T = np.asarray(T, dtype=float)
+    nT = len(T) - 1
+    Hfull, P, Q = prediction_matrices(A, b, ny, ny)
+    if nT == 0:
+        return Hfull[:, :nu].copy(), P, Q
+    Lu, Ly = max(P.shape[1], nT), max(Q.shape[1], nT)
+    Pf = np.zeros((ny, Lu))
+    Pf[:, :P.shape[1]] = P
+    Qf = np.zeros((ny, Ly))
+    Qf[:, :Q.shape[1]] = Q
+    colT = np.zeros(ny)
+    colT[: min(ny, nT + 1)] = T[: min(ny, nT + 1)]
+    CT = toeplitz(colT, np.zeros(ny))
+    HTu = np.zeros((ny, Lu))          # HTu[i, l] = T_{i+1+l}: Delta u_{k+i} <- Delta u~_{k-1-l}
+    HTy = np.zeros((ny, Ly))          # HTy[i, l] = T_{i+1+l}: y_{k+1+i}   <- y~_{k-l}
+    for i in range(ny):
+        for l in range(max(Lu, Ly)):
+            if i + 1 + l <= nT:
+                if l < Lu:
+                    HTu[i, l] = T[i + 1 + l]
+                if l < Ly:
+                    HTy[i, l] = T[i + 1 + l]
+    Pt = CT @ Pf - Hfull @ HTu
+    Qt = CT @ Qf + HTy
+    return Hfull[:, :nu].copy(), Pt, Qt
+
+
 def preview_map(ny: int, na: int) -> np.ndarray:
     r"""Matrix E mapping the preview ``[r_k, ..., r_{k+n_a}]`` to ``[r_{k+1}, ..., r_{k+n_y}]``.
 
@@ -136,6 +235,11 @@ class GPC(Controller):
     unconstrained law saturated to the bounds is applied and ``fallbacks`` is
     incremented. The output is always finite and within +-umax.
 
+    T-filter (``tpole`` > 0 or ``tpoly``): the same law and QP on the predictions of
+    :func:`tfilter_prediction_matrices`, the past outputs and increments kept filtered by
+    1/T. The nominal (noise-free, disturbance-free) closed loop is unchanged; measurement
+    noise reaches the input attenuated.
+
     Parameters
     ----------
     model : DiscreteModel, optional
@@ -158,11 +262,18 @@ class GPC(Controller):
         Optional input-rate bound [V/sample] (> 0).
     solver : {"daqp", "osqp"}
         QP back-end for n_u > 1.
+    tpole : float
+        T-filter pole t in [0, 1): T = (1 - t z^-1)^tord; 0 (default) = no filter (T = 1).
+    tord : int
+        T-filter order m >= 1 (used when tpole > 0).
+    tpoly : sequence of float, optional
+        A given T(z^-1) = [1, t1, t2, ...] (stable) instead of tpole/tord (Python API only).
     """
 
     def __init__(self, model: DiscreteModel | None = None, ny: int = 28, nu: int = 1, na: int = 18,
                  lam: float = 1.0, constrained: bool = False, umax: float = 12.0,
-                 dumax: float | None = None, solver: str = "daqp"):
+                 dumax: float | None = None, solver: str = "daqp", tpole: float = 0.0, tord: int = 1,
+                 tpoly=None):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
         self.ny = check_int("ny", ny, lo=1)
@@ -175,24 +286,31 @@ class GPC(Controller):
         if solver not in SOLVERS:
             raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
         self.solver = solver
+        self.T = t_polynomial(tpole, tord, tpoly)
+        self.tpole = float(tpole) if tpoly is None else 0.0
+        self.tord = check_int("tord", tord, lo=1, hi=20)
+        self.tpoly = None if tpoly is None else tuple(float(v) for v in self.T)
         self.preview = self.na + 1
         self.fallbacks = 0
         self.max_violation = 0.0  # largest |u| - umax of a raw QP solution (diagnostic)
 
         self.A, self.b = carima(self.model)
         self.H, self.P, self.Q = prediction_matrices(self.A, self.b, self.ny, self.nu)
+        # Predictions on the (filtered, if T != 1) past data; Pt, Qt = P, Q without a filter.
+        _, self.Pt, self.Qt = tfilter_prediction_matrices(self.A, self.b, self.T, self.ny, self.nu)
         self.E = preview_map(self.ny, self.na)
         self.S = self.H.T @ self.H + self.lam * np.eye(self.nu)           # Eq. (22): S
         self.K = np.linalg.solve(self.S, self.H.T)                         # (H'H + lam I)^-1 H'
         Pr = self.K[0]                                                      # Eq. (21): E1' ...
         self.Pr = Pr @ self.E                                               # Eq. (20): P_rlong (on the preview)
-        self.Dk = Pr @ self.P                                               # Eq. (20): D_k
-        self.Nk = Pr @ self.Q                                               # Eq. (20): N_k
-        self.n_y_past = self.Q.shape[1]
-        self.n_du_past = self.P.shape[1]
-        # Hot-path copies as plain Python floats.
+        self.Dk = Pr @ self.Pt                                              # Eq. (20): D_k (on filtered data)
+        self.Nk = Pr @ self.Qt                                              # Eq. (20): N_k (on filtered data)
+        self.n_y_past = self.Qt.shape[1]
+        self.n_du_past = self.Pt.shape[1]
+        # Hot-path copies as plain Python floats; T's tail for the filters 1/T.
         self._dk = tuple(float(v) for v in self.Dk)
         self._nk = tuple(float(v) for v in self.Nk)
+        self._tt = tuple(float(v) for v in self.T[1:])
         self._um = self.umax
         self._dm = self.dumax if self.dumax is not None else math.inf
 
@@ -203,7 +321,7 @@ class GPC(Controller):
             Hv = D.T @ self.S @ D
             Hv = 0.5 * (Hv + Hv.T)
             # f_v = D' f, f = -H' e, e = E r - P du_past - Q y_past  (Eq. 22: a = 2 H' e)
-            self._G = -D.T @ self.H.T @ np.hstack([self.E, -self.P, -self.Q])
+            self._G = -D.T @ self.H.T @ np.hstack([self.E, -self.Pt, -self.Qt])
             Arows = D if self.dumax is not None else np.zeros((0, self.nu))
             self._qp = DenseQP(Hv, Arows, simple_bounds=True, solver=solver)
             m = self.nu + Arows.shape[0]
@@ -218,21 +336,33 @@ class GPC(Controller):
 
     @property
     def params(self) -> dict:
-        return {"ny": self.ny, "nu": self.nu, "na": self.na, "lam": self.lam, "constrained": self.constrained,
-                "umax": self.umax, "dumax": self.dumax, "solver": self.solver, "ts": self.ts}
+        """Every effective value; the T-filter's (tpole, tord or tpoly) only when a filter is set."""
+        p = {"ny": self.ny, "nu": self.nu, "na": self.na, "lam": self.lam, "constrained": self.constrained,
+             "umax": self.umax, "dumax": self.dumax, "solver": self.solver, "ts": self.ts}
+        if self.tpoly is not None:
+            p["tpoly"] = self.tpoly
+        elif self.tpole > 0.0:
+            p["tpole"] = self.tpole
+            p["tord"] = self.tord
+        return p
 
     def reset(self, y0: float = 0.0, u0: float = 0.0) -> None:
-        """Rest at output ``y0`` [rad] with input ``u0`` [V]: past outputs y0, past increments 0."""
-        self._yp = [float(y0)] * self.n_y_past        # [y_{k-1}, y_{k-2}, ...] before the next step
-        self._dup = [0.0] * self.n_du_past             # [du_{k-1}, ..., du_{k-m+1}]
+        """Rest at output ``y0`` [rad] with input ``u0`` [V]: past outputs y0, past increments 0.
+
+        With a T-filter the past filtered outputs are y0 / T(1) (the filter at rest at y0).
+        """
+        self._yp = [float(y0) / float(np.sum(self.T))] * self.n_y_past   # [y~_{k-1}, y~_{k-2}, ...]
+        self._dup = [0.0] * self.n_du_past             # [du~_{k-1}, ..., du~_{k-L}]
         self._u = float(u0)
         self.fallbacks = 0
         self.max_violation = 0.0
 
     # ------------------------------------------------------------------ hot path
     def _du_unconstrained(self, y: float, r_preview) -> float:
-        """Eq. (20) with the new y_k pushed into the past outputs (buffers updated)."""
+        """Eq. (20) with the new (filtered) y_k pushed into the past outputs (buffers updated)."""
         yp = self._yp
+        for c, v in zip(self._tt, yp):                 # y~_k = y_k - t1 y~_{k-1} - ... (1/T)
+            y -= c * v
         yp.insert(0, y)
         yp.pop()
         du = float(self.Pr.dot(r_preview))
@@ -269,6 +399,8 @@ class GPC(Controller):
             raise ValueError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
         du = u - u_prev
         if self._dup:
+            for c, v in zip(self._tt, self._dup):      # du~_k = du_k - t1 du~_{k-1} - ... (1/T)
+                du -= c * v
             self._dup.insert(0, du)
             self._dup.pop()
         self._u = u
@@ -313,10 +445,11 @@ class GPC(Controller):
         """
         y = float(y)
         r_preview = np.asarray(r_preview, dtype=float)
-        ypast = np.array([y] + self._yp[:-1]) if self.n_y_past else np.zeros(0)
+        yf = y - sum(c * v for c, v in zip(self._tt, self._yp))          # y~_k (T-filter; y_k if T = 1)
+        ypast = np.array([yf] + self._yp[:-1]) if self.n_y_past else np.zeros(0)
         dupast = np.array(self._dup)
         r = self.E @ r_preview
-        e = r - self.P @ dupast - self.Q @ ypast
+        e = r - self.Pt @ dupast - self.Qt @ ypast
         dU = self.K @ e
         if self.constrained:
             if self.nu == 1:
@@ -337,6 +470,6 @@ class GPC(Controller):
         dfull = np.zeros(self.ny)
         dfull[: self.nu] = dU
         Hfull, _, _ = prediction_matrices(self.A, self.b, self.ny, self.ny)
-        ypred = Hfull @ dfull + self.P @ dupast + self.Q @ ypast
+        ypred = Hfull @ dfull + self.Pt @ dupast + self.Qt @ ypast
         u = self._u + np.cumsum(dfull)
         return {"i": np.arange(1, self.ny + 1), "y": ypred, "r": r, "du": dU, "u": u}

@@ -8,7 +8,15 @@ name      parameters
 pid       kp [V/rad], tau_i [s], tau_d [s], n, umax [V], constrained (anti-windup)
 gpc       ny, nu, na, lam, umax [V], constrained (QP), dumax [V/sample or none], solver
 lqmpc     r, nc, na, umax [V], constrained (QP on the MCAS; false = saturation only), solver
+lqmpc-    r, nc, na, wh (extra heading weight; 0 = two decoupled lqmpc laws), umax [V],
+mimo      constrained, solver: ONE coupled law for both wheels (beyond the paper)
+gpc       + tpole (T-filter pole in [0, 1); 0 = no filter), tord (T-filter order)
 ========  ==========================================================================
+
+``build`` returns one controller; for a coupled (MIMO) law (``is_mimo(name)``)
+that one object drives both wheels, otherwise each wheel needs its own:
+``build_loop(name, params)`` returns what :func:`wmr_sim.loop.run_closed_loop`
+takes in either case (one coupled law, or a list of two).
 
 Every controller saturates its output to +-umax. ``constrained`` means the
 law itself accounts for the bound: PID anti-windup tracking (Eq. 7), GPC QP
@@ -23,23 +31,33 @@ from .base import Controller
 from .errors import TuningError, check_bool, check_int, check_real
 from .gpc import GPC, GPC_DEFAULTS
 from .lqmpc import LQMPC, LQMPC_DEFAULTS
+from .lqmpc_mimo import LQMPC_MIMO_DEFAULTS, LQMPCMIMO
 from .models import DiscreteModel
 from .pid import PID, PID_DEFAULTS
 from .qp import SOLVERS
 
-__all__ = ["build", "parse_params", "parse_value", "CONTROLLERS", "PARAM_KINDS", "defaults"]
+__all__ = ["build", "build_loop", "is_mimo", "parse_params", "parse_value", "CONTROLLERS", "PARAM_KINDS",
+           "defaults"]
 
-CONTROLLERS = {"pid": PID, "gpc": GPC, "lqmpc": LQMPC}
+CONTROLLERS = {"pid": PID, "gpc": GPC, "lqmpc": LQMPC, "lqmpc-mimo": LQMPCMIMO}
 
 #: Kind of each parameter: "int", "real", "bool", "real_or_none", "solver".
 PARAM_KINDS = {
     "pid": {"kp": "real", "tau_i": "real", "tau_d": "real", "n": "real", "umax": "real", "constrained": "bool"},
     "gpc": {"ny": "int", "nu": "int", "na": "int", "lam": "real", "umax": "real", "constrained": "bool",
-            "dumax": "real_or_none", "solver": "solver"},
+            "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int"},
     "lqmpc": {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver"},
+    "lqmpc-mimo": {"r": "real", "nc": "int", "na": "int", "wh": "real", "umax": "real", "constrained": "bool",
+                   "solver": "solver"},
 }
 
-_DEFAULTS = {"pid": PID_DEFAULTS, "gpc": GPC_DEFAULTS, "lqmpc": LQMPC_DEFAULTS}
+_DEFAULTS = {"pid": PID_DEFAULTS, "gpc": GPC_DEFAULTS, "lqmpc": LQMPC_DEFAULTS, "lqmpc-mimo": LQMPC_MIMO_DEFAULTS}
+
+
+def is_mimo(name: str) -> bool:
+    """Whether controller ``name`` is one coupled law for both wheels (build one, not two)."""
+    _check_name(name)
+    return bool(getattr(CONTROLLERS[name], "mimo", False))
 
 
 def defaults(name: str) -> dict:
@@ -105,7 +123,10 @@ def parse_params(name: str, params: dict | None) -> dict:
 
 
 def build(name: str, params: dict | None = None, model: DiscreteModel | None = None) -> Controller:
-    """Build controller ``name`` in {"pid", "gpc", "lqmpc"} with tuning ``params``.
+    """Build controller ``name`` in {"pid", "gpc", "lqmpc", "lqmpc-mimo"} with tuning ``params``.
+
+    For "lqmpc-mimo" the result is ONE coupled law for both wheels (``mimo = True``,
+    ``step2``); see :func:`is_mimo` and :func:`build_loop`.
 
     Parameters
     ----------
@@ -133,3 +154,14 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
     if kw.get("constrained") is not None:
         kw["constrained"] = check_bool("constrained", kw["constrained"])
     return CONTROLLERS[name](model=model, **kw)
+
+
+def build_loop(name: str, params: dict | None = None, model: DiscreteModel | None = None):
+    """What :func:`wmr_sim.loop.run_closed_loop` takes for controller ``name``.
+
+    One coupled law for a MIMO controller (:func:`is_mimo`), else a list of two
+    independent SISO controllers (left, right) with the same tuning.
+    """
+    if is_mimo(name):
+        return build(name, params, model)
+    return [build(name, params, model), build(name, params, model)]
