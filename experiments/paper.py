@@ -27,4 +27,4 @@ PID_PHASE_MARGIN_DEG = 80.0
 #: Section 6.3: rows of t of the MCAS for n_c = 40.
 MCAS_ROWS_NC40 = 274
 
-CONTROLLER_LABELS = {"pid": "PID", "gpc": "GPC", "lqmpc": "LQMPC"}
+CONTROLLER_LABELS = {"pid": "PID", "gpc": "GPC", "lqmpc": "LQMPC", "lqmpc-mimo": "LQMPC-MIMO"}

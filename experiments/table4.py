@@ -13,6 +13,8 @@ voltage and the RMS difference to the linear plant's output.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 import controllers
@@ -39,7 +41,7 @@ def make_plant(plant: str, timestep: float | None = None):
 def step_trace(controller: str, plant, params: dict | None = None, amplitude: float = 1.0,
                t0: float = 1.0, duration: float = 4.0, **run_kw) -> Trace:
     """Closed-loop step response of ``controller`` (paper tuning unless ``params``) on ``plant``."""
-    ctrls = [controllers.build(controller, params), controllers.build(controller, params)]
+    ctrls = controllers.build_loop(controller, params)
     r = setpoints.step(amplitude, t0, duration)
     return run_closed_loop(plant, ctrls, r, **run_kw)
 
@@ -50,12 +52,19 @@ def _row(tr: Trace, t0: float) -> dict:
     return m
 
 
-def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False) -> dict:
+def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False,
+           names: tuple[str, ...] = CONTROLLERS) -> dict:
     """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
 
+    ``names`` are the controllers (paper tuning), PID first (the reference of the
+    benefits); e.g. add ``"lqmpc-mimo"`` for the coupled law (beyond the paper).
     On MuJoCo the linear plant is run too, for the RMS output difference
     ("almost identical" responses, paper sections 4-6).
     """
+    names = tuple(names)
+    if not names or names[0] != "pid":
+        from wmr_sim.errors import ConfigError
+        raise ConfigError(f"controllers: expected a list starting with 'pid' (the reference), got {list(names)}")
     if plant not in ("linear", "mujoco"):
         from wmr_sim.errors import ConfigError
         raise ConfigError(f"plant: expected 'linear' or 'mujoco', got {plant!r}")
@@ -63,7 +72,7 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
     rows, traces = {}, {}
     lin = LinearPlant()
     mj = MujocoPlant(timestep=timestep) if plant == "mujoco" else None
-    for name in CONTROLLERS:
+    for name in names:
         tr_lin = step_trace(name, lin, **STEP)
         tr = step_trace(name, mj, **STEP) if mj is not None else tr_lin
         row = _row(tr, t0)
@@ -76,7 +85,7 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
             row["electrical_energy_j"] = float(tr.energy[-1, 0])
             row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
             row["peak_slip_rad"] = float(np.max(np.abs(tr.theta[:, 0] - tr.y[:, 0])))
-        row["paper"] = TABLE4[name]
+        row["paper"] = TABLE4.get(name)
         rows[name] = row
         traces[name] = (tr, tr_lin)
     pid = rows["pid"]
@@ -96,7 +105,7 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
                         "max_input": "max |u| of the controller output (friction feedforward excluded)",
                         "input_energy": "integral u^2 dt of the controller output",
                         "electrical_energy": "integral U i dt at the motor terminals (MuJoCo only)"},
-        "params": {name: controllers.build(name).params for name in CONTROLLERS},
+        "params": {name: _params(name) for name in names},
         "rows": rows,
     }
     if with_traces:
@@ -104,31 +113,36 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
     return out
 
 
+def _params(name: str) -> dict:
+    c = controllers.build_loop(name)
+    return (c if getattr(c, "mimo", False) else c[0]).params
+
+
 def format_table4(res: dict) -> str:
     """Human-readable Table 4: this run beside the paper."""
     lines = [f"Table 4 on the {res['plant']} plant (1 rad step at t0 = 1 s; paper values in brackets)",
-             f"{'':6} {'rise [s]':>14} {'settling [s]':>14} {'overshoot [%]':>14} {'max |u| [V]':>14} "
+             f"{'':10} {'rise [s]':>14} {'settling [s]':>14} {'overshoot [%]':>14} {'max |u| [V]':>14} "
              f"{'benefit [%]':>14} {'u^2 energy [%]':>15}"]
 
     def cell(v, p, fmt):
-        ps = "ref." if p is None else format(p, fmt)
+        ps = "ref." if p is None else ("-" if math.isnan(p) else format(p, fmt))
         return f"{format(v, fmt)} ({ps})"
 
     for name, row in res["rows"].items():
-        p = row["paper"]
+        p = row["paper"] or {k: math.nan for k in TABLE4["pid"]}
         ben = "ref." if name == "pid" else cell(row["input_benefit_pct"], p["input_benefit_pct"], ".0f")
         eb = "ref." if name == "pid" else f"{row['input_energy_benefit_pct']:.0f}"
-        lines.append(f"{CONTROLLER_LABELS[name]:6} {cell(row['rise_time_s'], p['rise_time_s'], '.2f'):>14} "
+        lines.append(f"{CONTROLLER_LABELS.get(name, name):10} {cell(row['rise_time_s'], p['rise_time_s'], '.2f'):>14} "
                      f"{cell(row['settling_time_s'], p['settling_time_s'], '.2f'):>14} "
                      f"{cell(row['overshoot_pct'], p['overshoot_pct'], '.1f'):>14} "
                      f"{cell(row['max_abs_input_v'], p['max_abs_input_v'], '.2f'):>14} {ben:>14} {eb:>15}")
     if res["plant"] == "mujoco":
         lines.append("")
-        lines.append(f"{'':6} {'final err [counts]':>19} {'peak terminal V':>16} {'electrical E [J]':>17} "
+        lines.append(f"{'':10} {'final err [counts]':>19} {'peak terminal V':>16} {'electrical E [J]':>17} "
                      f"{'E benefit [%]':>14} {'RMS vs linear [rad]':>20}")
         for name, row in res["rows"].items():
             eb = "ref." if name == "pid" else f"{row['electrical_energy_benefit_pct']:.0f}"
-            lines.append(f"{CONTROLLER_LABELS[name]:6} {row['final_error_counts']:19.1f} "
+            lines.append(f"{CONTROLLER_LABELS.get(name, name):10} {row['final_error_counts']:19.1f} "
                          f"{row['max_terminal_voltage_v']:16.2f} {row['electrical_energy_j']:17.3f} {eb:>14} "
                          f"{row['rms_vs_linear_rad']:20.4f}")
     return "\n".join(lines)

@@ -108,3 +108,15 @@ def test_installed_console_script_runs():
                        timeout=120)
     assert p.returncode == 2
     assert len(p.stderr.strip().splitlines()) == 1 and "ny" in p.stderr
+
+
+def test_coupled_lqmpc_through_run_and_table4(capsys):
+    rc, out, _ = run_cli(capsys, "run", "--plant", "linear", "--controller", "lqmpc-mimo", "--json")
+    assert rc == 0
+    res = json.loads(out)
+    assert res["controller"] == "lqmpc-mimo" and "wh" in res["params"]
+    # On a straight step both wheels see the same reference: the coupled law acts as two LQ-MPCs.
+    rc, out, _ = run_cli(capsys, "table4", "--plant", "linear", "--controllers", "pid,lqmpc,lqmpc-mimo", "--json")
+    rows = json.loads(out)["rows"]
+    assert rows["lqmpc-mimo"]["rise_time_s"] == pytest.approx(rows["lqmpc"]["rise_time_s"], abs=1e-9)
+    assert "pid" in one_line_error(capsys, "table4", "--controllers", "gpc,pid")

@@ -70,7 +70,8 @@ def cmd_run(a) -> int:
     from .metrics import step_metrics
 
     params = _params(a.param)
-    ctrls = [controllers.build(a.controller, params) for _ in range(2)]
+    ctrls = controllers.build_loop(a.controller, params)
+    first = ctrls if getattr(ctrls, "mimo", False) else ctrls[0]
     if a.setpoint == "step":
         r = setpoints.step(a.amplitude, a.t0, a.duration)
     else:
@@ -86,7 +87,7 @@ def cmd_run(a) -> int:
             metrics[side]["final_error_counts"] = float(abs(tr.ref[-1, j] - tr.y[-1, j])
                                                         / (plant._y_per_count))
     out = {
-        "controller": a.controller, "plant": a.plant, "params": ctrls[0].params,
+        "controller": a.controller, "plant": a.plant, "params": first.params,
         "setpoint": {"kind": a.setpoint, "amplitude_rad": a.amplitude, "slope_rad_s": a.slope,
                      "t0_s": a.t0, "duration_s": a.duration},
         "metrics": metrics,
@@ -117,7 +118,11 @@ def cmd_run(a) -> int:
 
 def cmd_table4(a) -> int:
     from experiments.table4 import format_table4, table4
-    res = table4(a.plant, timestep=a.timestep)
+    names = tuple(n.strip() for n in a.controllers.split(",") if n.strip())
+    import controllers
+    for n in names:
+        controllers.defaults(n)          # unknown names: one-line error
+    res = table4(a.plant, timestep=a.timestep, names=names)
     print(json.dumps(res) if a.json else format_table4(res))
     return 0
 
@@ -141,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("run", help="one closed-loop run with any tuning")
     s.add_argument("--plant", choices=["linear", "mujoco"], default="mujoco")
-    s.add_argument("--controller", choices=["pid", "gpc", "lqmpc"], default="gpc")
+    s.add_argument("--controller", choices=["pid", "gpc", "lqmpc", "lqmpc-mimo"], default="gpc",
+                   help="lqmpc-mimo: one coupled LQ-MPC for both wheels (beyond the paper)")
     s.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="tuning by the paper's names (pid: kp tau_i tau_d n; gpc: ny nu na lam; "
                         "lqmpc: r nc na; all: constrained umax); repeatable")
@@ -160,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("table4", help="Table 4: the three controllers on a 1 rad step, beside the paper")
     s.add_argument("--plant", choices=["linear", "mujoco"], default="linear")
+    s.add_argument("--controllers", default="pid,gpc,lqmpc",
+                   help="comma-separated, PID first (the reference); add lqmpc-mimo for the coupled law")
     s.add_argument("--timestep", type=float, default=None, help="physics timestep [s]")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_table4)
