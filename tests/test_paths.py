@@ -229,3 +229,20 @@ def test_argument_checks_name_the_argument():
         paths.path_setpoints(paths.circle(), 0.05, 0.22, v_max=0.0)
     with pytest.raises(ConfigError, match="xy"):
         paths.cross_track_error(paths.circle(), np.zeros(3))
+
+
+def test_cross_track_error_follows_the_driven_branch_at_the_crossing():
+    p = paths.figure_eight(1.0, "bernoulli")
+    # A point 5 mm along the first branch from the crossing and 10 mm to its left. The branches of
+    # the lemniscate of Bernoulli cross at right angles, both straight there (curvature 3 rho / a^2 = 0),
+    # so the other branch is only 5 mm away.
+    g = p.at([0.005])[0]
+    n = np.array([-math.sin(g[2]), math.cos(g[2])])
+    pt = (g[:2] + 0.01 * n)[None]
+    assert abs(paths.cross_track_error(p, pt)[0]) == pytest.approx(0.005, abs=2e-4)
+    # Told where the robot should be (arc length 5 mm), the error is to the branch being driven.
+    assert paths.cross_track_error(p, pt, s_hint=[0.005])[0] == pytest.approx(0.01, abs=1e-5)
+    # ... and half a path later, on the second pass through the crossing, to the other branch.
+    assert abs(paths.cross_track_error(p, pt, s_hint=[p.length / 2])[0]) == pytest.approx(0.005, abs=2e-4)
+    with pytest.raises(ConfigError, match="s_hint"):
+        paths.cross_track_error(p, pt, s_hint=[0.0, 1.0])

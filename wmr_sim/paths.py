@@ -425,7 +425,7 @@ def plant_path_setpoints(plant, path: PlanarPath, **kw) -> PathSetpoints:
 
 
 def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 0.005,
-                      chunk: int = 512) -> np.ndarray:
+                      s_hint=None, window: float = 0.3, chunk: int = 512) -> np.ndarray:
     """Distance [m] from each point of ``xy`` to the path polyline.
 
     Parameters
@@ -443,14 +443,20 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
     (N,) ndarray
         The distance to the nearest point of the polyline (a closed path
         includes its closing segment). Where the path crosses itself (the
-        figure-eight) it is the distance to the nearer branch.
+        figure-eight) it is the distance to the nearer branch, unless ``s_hint``
+        restricts the search.
     """
+    sv = None
     if isinstance(path, PlanarPath):
         V = path.polyline
+        sv = path.s
         if spacing is not None:
             h = float(path.s[1] - path.s[0])
             k = max(1, int(_num("spacing", spacing, positive=True) / h))
-            V = np.vstack([V[::k], V[-1:]]) if (len(V) - 1) % k else V[::k]
+            idx = np.arange(0, len(V), k)
+            if idx[-1] != len(V) - 1:
+                idx = np.append(idx, len(V) - 1)
+            V, sv = V[idx], sv[idx]
         closed = path.closed
     else:
         V = np.asarray(path, dtype=float)
@@ -460,14 +466,26 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
         closed = False
     if closed and np.hypot(*(V[-1] - V[0])) > 1e-12:
         V = np.vstack([V, V[:1]])
+        if sv is not None:
+            sv = np.append(sv, sv[-1] + np.hypot(*(V[-1] - V[-2])))
     P = np.asarray(xy, dtype=float)
     if P.ndim != 2 or P.shape[1] < 2:
         raise ConfigError(f"xy: expected points of shape (N, >= 2), got {P.shape}")
     P = P[:, :2]
+    hint = None
+    if s_hint is not None:
+        if sv is None:
+            raise ConfigError("s_hint: needs a PlanarPath (its arc lengths), got bare vertices")
+        hint = np.asarray(s_hint, dtype=float)
+        if hint.shape != (len(P),):
+            raise ConfigError(f"s_hint: expected one arc length per point, shape ({len(P)},), got {hint.shape}")
+        window = _num("window", window, positive=True)
     A = V[:-1]
     D = V[1:] - A
     keep = np.hypot(D[:, 0], D[:, 1]) > 0
     A, D = A[keep], D[keep]
+    if hint is not None:
+        s_lo, s_hi = sv[:-1][keep], sv[1:][keep]
     dd = np.einsum("ij,ij->i", D, D)
     out = np.empty(len(P))
     for j in range(0, len(P), chunk):
@@ -477,6 +495,9 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
         u = np.clip((rx * D[None, :, 0] + ry * D[None, :, 1]) / dd[None, :], 0.0, 1.0)
         ex, ey = rx - u * D[None, :, 0], ry - u * D[None, :, 1]
         d2 = ex * ex + ey * ey
+        if hint is not None:
+            h_ = hint[j:j + chunk, None]
+            d2 = np.where((s_hi[None, :] >= h_ - window) & (s_lo[None, :] <= h_ + window), d2, np.inf)
         k = np.argmin(d2, axis=1)
         rows = np.arange(len(p))
         dist = np.sqrt(d2[rows, k])
