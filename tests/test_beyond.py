@@ -205,3 +205,11 @@ def test_tfilter_reduces_gpc_input_activity_under_noise(section):
     # Input activity grows with the noise level for GPC (common random numbers across levels).
     du = [rows["gpc"][f"{x:g}"]["du_rms_v"] for x in beyond.NOISE_LEVELS]
     assert all(b > a for a, b in zip(du, du[1:]))
+
+
+def test_seeded_section_is_bit_identical_when_run_again(section, tmp_path):
+    """The noise section draws its noise from fixed seeds: a second call gives the same numbers."""
+    again = beyond.noise_tfilter(tmp_path)
+    first = section["res"]["beyond_noise"]
+    assert json.dumps(again["numbers"], sort_keys=True) == json.dumps(first["numbers"], sort_keys=True)
+    assert again["comment"] == first["comment"]

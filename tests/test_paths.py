@@ -246,3 +246,17 @@ def test_cross_track_error_follows_the_driven_branch_at_the_crossing():
     assert abs(paths.cross_track_error(p, pt, s_hint=[p.length / 2])[0]) == pytest.approx(0.005, abs=2e-4)
     with pytest.raises(ConfigError, match="s_hint"):
         paths.cross_track_error(p, pt, s_hint=[0.0, 1.0])
+
+
+def test_cross_track_window_wraps_round_a_closed_path():
+    R = 0.5
+    c = paths.circle(R)
+    # 5 cm past the end of the lap (i.e. into the next one), 1 cm outside the circle (right of the path),
+    # while the robot should be at the end: the error is the 1 cm, not the distance to the end point.
+    a = 0.05 / R
+    pt = np.array([[(R + 0.01) * math.sin(a), R - (R + 0.01) * math.cos(a)]])
+    assert paths.cross_track_error(c, pt, s_hint=[c.length])[0] == pytest.approx(-0.01, abs=1e-5)
+    # An open path does not wrap: the nearest point in the window is the end vertex.
+    half = paths.PlanarPath("arc", c.s, c.x, c.y, c.heading, c.curvature, closed=False)
+    e = paths.cross_track_error(half, pt, s_hint=[c.length], signed=False)[0]
+    assert e == pytest.approx(math.hypot(pt[0, 0], pt[0, 1]), abs=1e-6)

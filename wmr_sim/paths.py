@@ -486,6 +486,7 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
     A, D = A[keep], D[keep]
     if hint is not None:
         s_lo, s_hi = sv[:-1][keep], sv[1:][keep]
+        L = float(sv[-1])
     dd = np.einsum("ij,ij->i", D, D)
     out = np.empty(len(P))
     for j in range(0, len(P), chunk):
@@ -497,7 +498,10 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
         d2 = ex * ex + ey * ey
         if hint is not None:
             h_ = hint[j:j + chunk, None]
-            d2 = np.where((s_hi[None, :] >= h_ - window) & (s_lo[None, :] <= h_ + window), d2, np.inf)
+            near = np.zeros(d2.shape, dtype=bool)
+            for shift in ((-L, 0.0, L) if closed else (0.0,)):      # a closed path wraps round
+                near |= (s_hi[None, :] >= h_ + shift - window) & (s_lo[None, :] <= h_ + shift + window)
+            d2 = np.where(near, d2, np.inf)
         k = np.argmin(d2, axis=1)
         rows = np.arange(len(p))
         dist = np.sqrt(d2[rows, k])
