@@ -93,7 +93,7 @@ STRAIGHT_T0, STRAIGHT_DURATION = 0.5, 10.0
 #: Disturbance scenarios on the LEFT wheel [N m, against the forward motion] and their time window [s).
 DISTURBANCES = {
     "patch": {"torque_nm": 0.3, "t_on": 3.0, "t_off": 4.0,
-              "text": "friction patch: 0.3 N m for 1 s during the cruise (0.3 m of floor)"},
+              "text": f"friction patch: 0.3 N m for 1 s during the cruise ({V_MAX * 1.0:g} m of floor)"},
     "step": {"torque_nm": 0.15, "t_on": 3.0, "t_off": math.inf,
              "text": "braking step: 0.15 N m from t = 3 s to the end"},
 }
