@@ -4,7 +4,9 @@ Writes ``OUT/report.md`` (readable alone: what was run, tables, figures inline,
 comments computed from the numbers), ``OUT/figures/*.png`` (each titled with
 the paper figure it reproduces), ``OUT/results.json`` (every number in the
 report) and ``OUT/recordings/*.rrd`` (one per manoeuvre, rerun viewer:
-``wmr-sim replay FILE.rrd``). Nothing in the report is typed in: every figure
+``wmr-sim replay FILE.rrd``), and a "Beyond the paper" section
+(:mod:`experiments.beyond`: coupled LQ-MPC under a one-wheel disturbance,
+noise and the T-filter, stiction, path tracking). Nothing in the report is typed in: every figure
 and number is computed here by running the code. Wall-clock times are
 printed, never stored, so that two runs give bit-identical results.
 
@@ -28,6 +30,7 @@ from wmr_sim.progress import progress
 from wmr_sim.store import atomic_write_text
 
 from . import figures
+from .beyond import beyond_section
 from .manoeuvres import cornering_metrics, cornering_setpoints, track
 from .paper import CONTROLLER_LABELS, ENERGY_BENEFIT_CLAIM_PCT, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4
 from .table4 import CONTROLLERS, table4
@@ -169,7 +172,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     results: dict = {"paper": "Huynh, Verlinden, Vande Wouwer (2017), J. Intell. Robot. Syst."}
     figs: list[dict] = []
     fig_funcs = list(figures.ALL)
-    n_tasks = 4 + len(fig_funcs) + len(CONTROLLERS)
+    n_tasks = 5 + len(fig_funcs) + len(CONTROLLERS)
     with progress(n_tasks, "reproduce") as bar:
         ident = identify(timestep=timestep)
         results["identification"] = ident.as_dict()
@@ -201,6 +204,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         results["cornering"] = {"segments": [repr(s) for s in man.segments],
                                 "planned_final_pose": [float(v) for v in man.pose[-1]],
                                 "rows": corner}
+        beyond_lines, results["beyond"] = beyond_section(out, rrd)
+        bar.update(1)
     pm = controllers.pid_phase_margin()
     pmc = controllers.pid_phase_margin(continuous=True)
     nc40 = controllers.build("lqmpc", {"nc": 40, "constrained": True}).params["mcas_rows"]
@@ -210,10 +215,13 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
 
     report, extra = _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd)
     results.update(extra)
+    report += beyond_lines
     atomic_write_text(out / "results.json", json.dumps(_jsonable(results), indent=1, sort_keys=True))
     atomic_write_text(out / "report.md", "\n".join(report) + "\n")
-    log(f"wrote {out / 'report.md'}, {out / 'results.json'}, {len(figs)} figures"
-        + (f", {len(corner)} recordings" if rrd else "") + f" in {time.perf_counter() - t_start:.1f} s")
+    n_fig = len(list(figdir.glob("*.png")))
+    n_rec = len(list(recdir.glob("*.rrd"))) if rrd else 0
+    log(f"wrote {out / 'report.md'}, {out / 'results.json'}, {n_fig} figures"
+        + (f", {n_rec} recordings" if rrd else "") + f" in {time.perf_counter() - t_start:.1f} s")
     return results
 
 
@@ -284,5 +292,6 @@ def _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd
               "(or `--web` for the web viewer on 127.0.0.1).", ""]
     L += ["## Reproducibility", "",
           "The same configuration gives bit-identical traces (tests/test_reproduce.py runs the experiments "
-          "twice and compares them); no number in this report depends on the wall clock.", ""]
+          "twice and compares them); no number in this report depends on the wall clock; noise is drawn "
+          "from seeded generators.", ""]
     return L, extra

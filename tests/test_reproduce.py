@@ -19,22 +19,23 @@ def out(tmp_path_factory):
 def test_every_output_is_written(out):
     assert (out / "report.md").is_file() and (out / "results.json").is_file()
     pngs = sorted((out / "figures").glob("*.png"))
-    assert len(pngs) == 17
+    assert len(pngs) == 17 + 4                                  # the paper's figures + beyond the paper
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    rrds = sorted((out / "recordings").glob("*.rrd"))
-    assert [p.name for p in rrds] == ["cornering_gpc.rrd", "cornering_lqmpc.rrd", "cornering_pid.rrd"]
+    rrds = sorted(p.name for p in (out / "recordings").glob("*.rrd"))
+    assert {"cornering_gpc.rrd", "cornering_lqmpc.rrd", "cornering_pid.rrd"} <= set(rrds)
+    assert len(rrds) == 3 + 10                                  # cornering + path tracking
     assert not list(out.rglob("*.tmp*"))                       # atomic writes leave no temporaries
 
 
 def test_report_references_existing_figures_and_no_missing_numbers(out):
     report = (out / "report.md").read_text()
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    assert len(refs) == 17
+    assert len(refs) == 17 + 4
     for r in refs:
         assert (out / r).is_file(), r
     assert "nan" not in report.lower().replace("nano", "")
-    for fig in ("Fig. 8", "Fig. 11", "Fig. 16", "Fig. 21", "Fig. 23", "Table 4"):
+    for fig in ("Fig. 8", "Fig. 11", "Fig. 16", "Fig. 21", "Fig. 23", "Table 4", "Beyond the paper"):
         assert fig in report
 
 
