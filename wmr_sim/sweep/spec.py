@@ -46,7 +46,7 @@ from ..errors import ConfigError
 __all__ = ["Param", "Spec", "Dist", "parameters", "load_spec", "parse_spec", "expand", "run_id",
            "canonical_json", "CONTROLLER_NAMES", "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY"]
 
-CONTROLLER_NAMES = ("pid", "gpc", "lqmpc")
+CONTROLLER_NAMES = ("pid", "gpc", "lqmpc", "lqmpc-mimo")
 SETPOINT_KINDS = ("step", "ramp", "trapezoid")
 PLANT_KINDS = ("mujoco", "linear")
 ACTUATIONS = ("callback", "native")

@@ -175,9 +175,8 @@ def _controllers_for(cfg: dict):
     import controllers
     name, tuning = _tuning(cfg)
     key = canonical_json({"name": name, **tuning})
-    pair = _lru_get(_ctrls, key, lambda: (controllers.build(name, tuning), controllers.build(name, tuning)),
-                    CTRL_CACHE_SIZE)
-    return list(pair), key
+    loop = _lru_get(_ctrls, key, lambda: controllers.build_loop(name, tuning), CTRL_CACHE_SIZE)
+    return (loop if getattr(loop, "mimo", False) else list(loop)), key
 
 
 def _metrics(tr, cfg: dict) -> dict:
@@ -224,7 +223,8 @@ def run_one(run: dict, traces: bool = True, compress: bool = False) -> dict:
     try:
         plant, pkey = _plant_for(cfg)
         ctrls, ckey = _controllers_for(cfg)
-        row["controller_params_json"] = json.dumps(ctrls[0].params, sort_keys=True, default=str)
+        first = ctrls if getattr(ctrls, "mimo", False) else ctrls[0]
+        row["controller_params_json"] = json.dumps(first.params, sort_keys=True, default=str)
         ff = cfg.get("loop.friction_ff")
         if ff is None:
             from ..params import DEFAULT
