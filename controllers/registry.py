@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 
 from .base import Controller
-from .errors import TuningError, check_bool, check_int, check_real
+from .errors import TuningError, check_bool, check_int
 from .gpc import GPC, GPC_DEFAULTS
 from .lqmpc import LQMPC, LQMPC_DEFAULTS
 from .lqmpc_mimo import LQMPC_MIMO_DEFAULTS, LQMPCMIMO

@@ -617,7 +617,7 @@ def fig11(figdir: Path) -> dict:
                   f"exceeds 10 times the set point after {long['bounded_12v']['t_exceeds_10x_s']:.1f} s")
                + (f", without it the output exceeds 10 times the set point after "
                   f"{long['unbounded']['t_exceeds_10x_s']:.1f} s. " if long["unbounded"]["t_exceeds_10x_s"] is not None
-                  else f", and even without it stays below 10 times the set point over 20 s. ")
+                  else ", and even without it stays below 10 times the set point over 20 s. ")
                if ny_bad is not None else "No short prediction horizon is unstable here, unlike the paper. ")
     comment += (f"Among the stable horizons shown ({', '.join(map(str, stable_shown))}) the rise time goes "
                 f"{_fmt_list(rises)} s and the overshoot "

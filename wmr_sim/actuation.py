@@ -26,7 +26,6 @@ import contextlib
 import math
 
 import mujoco
-import numpy as np
 
 from .params import FrictionParams, MotorParams
 

@@ -60,23 +60,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
+from .setpoints import check_number
 
 __all__ = ["PlanarPath", "PathSetpoints", "figure_eight", "rounded_square", "circle", "path_setpoints",
            "plant_path_setpoints", "cross_track_error", "DS"]
 
 #: Arc-length grid of the paths [m] (1 mm: chord sagitta below 1e-6 m at the 2 /m curvatures used here).
 DS = 1e-3
-
-
-def _num(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value):
-        raise ConfigError(f"{name}: expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ConfigError(f"{name}: expected a value > 0, got {value!r}")
-    if nonneg and value < 0:
-        raise ConfigError(f"{name}: expected a value >= 0, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -123,7 +113,7 @@ class PlanarPath:
 
     def placed(self, start=(0.0, 0.0, 0.0)) -> "PlanarPath":
         """The same path moved rigidly so that it starts at pose ``start`` = (x [m], y [m], heading [rad])."""
-        x0, y0, h0 = (_num(f"start[{i}]", v) for i, v in enumerate(start))
+        x0, y0, h0 = (check_number(f"start[{i}]", v) for i, v in enumerate(start))
         rot = h0 - float(self.heading[0])
         c, s = math.cos(rot), math.sin(rot)
         dx, dy = self.x - self.x[0], self.y - self.y[0]
@@ -154,8 +144,8 @@ def _from_curvature(name: str, kappa_cells: np.ndarray, ds: float, closed: bool)
 
 def circle(radius: float = 0.5, turns: float = 1.0, *, start=(0.0, 0.0, 0.0), ds: float = DS) -> PlanarPath:
     """A circle of ``radius`` [m] driven counter-clockwise (``turns`` > 0) or clockwise (< 0)."""
-    R = _num("radius", radius, positive=True)
-    n_turns = _num("turns", turns)
+    R = check_number("radius", radius, positive=True)
+    n_turns = check_number("turns", turns)
     if n_turns == 0:
         raise ConfigError("turns: expected a non-zero number of turns, got 0")
     L = 2 * math.pi * R * abs(n_turns)
@@ -177,9 +167,9 @@ def rounded_square(side: float = 1.0, corner_radius: float = 0.2, transition: fl
     step in yaw rate); the length, the quarter turn per corner and the closure
     are unchanged, the corners cut slightly inside the arcs.
     """
-    a = _num("side", side, positive=True)
-    rc = _num("corner_radius", corner_radius, positive=True)
-    w = _num("transition", transition, nonneg=True)
+    a = check_number("side", side, positive=True)
+    rc = check_number("corner_radius", corner_radius, positive=True)
+    w = check_number("transition", transition, nonneg=True)
     if 2 * rc > a:
         raise ConfigError(f"corner_radius: expected at most side / 2 = {a / 2:g} m, got {rc:g} m")
     straight, arc = a - 2 * rc, math.pi * rc / 2
@@ -248,7 +238,7 @@ def figure_eight(width: float = 1.0, kind: str = "bernoulli", *, start=(0.0, 0.0
     ``n_param`` parameter steps); position, heading and curvature are evaluated
     from the closed-form derivatives at the resampled parameters.
     """
-    w = _num("width", width, positive=True)
+    w = check_number("width", width, positive=True)
     curves = {"gerono": _gerono, "bernoulli": _bernoulli}
     if kind not in curves:
         raise ConfigError(f"kind: expected one of {sorted(curves)}, got {kind!r}")
@@ -372,14 +362,14 @@ def path_setpoints(path: PlanarPath, wheel_radius: float, track_width: float, *,
     PathSetpoints
         Wheel angles are relative to the start: theta_{l,r} = (s -+ (b/2)(psi - psi_0)) / r.
     """
-    r = _num("wheel_radius", wheel_radius, positive=True)
-    b = _num("track_width", track_width, positive=True)
-    v_max = _num("v_max", v_max, positive=True)
-    a_max = _num("a_max", a_max, positive=True)
-    a_lat = _num("a_lat", a_lat, positive=True)
-    t0 = _num("t0", t0, nonneg=True)
-    hold = _num("hold", hold, nonneg=True)
-    ts = _num("ts", ts, positive=True)
+    r = check_number("wheel_radius", wheel_radius, positive=True)
+    b = check_number("track_width", track_width, positive=True)
+    v_max = check_number("v_max", v_max, positive=True)
+    a_max = check_number("a_max", a_max, positive=True)
+    a_lat = check_number("a_lat", a_lat, positive=True)
+    t0 = check_number("t0", t0, nonneg=True)
+    hold = check_number("hold", hold, nonneg=True)
+    ts = check_number("ts", ts, positive=True)
     if not isinstance(path, PlanarPath):
         raise ConfigError(f"path: expected a PlanarPath, got {type(path).__name__}")
     ds = float(path.s[1] - path.s[0])
@@ -452,7 +442,7 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
         sv = path.s
         if spacing is not None:
             h = float(path.s[1] - path.s[0])
-            k = max(1, int(_num("spacing", spacing, positive=True) / h))
+            k = max(1, int(check_number("spacing", spacing, positive=True) / h))
             idx = np.arange(0, len(V), k)
             if idx[-1] != len(V) - 1:
                 idx = np.append(idx, len(V) - 1)
@@ -479,7 +469,7 @@ def cross_track_error(path, xy, *, signed: bool = True, spacing: float | None = 
         hint = np.asarray(s_hint, dtype=float)
         if hint.shape != (len(P),):
             raise ConfigError(f"s_hint: expected one arc length per point, shape ({len(P)},), got {hint.shape}")
-        window = _num("window", window, positive=True)
+        window = check_number("window", window, positive=True)
     A = V[:-1]
     D = V[1:] - A
     keep = np.hypot(D[:, 0], D[:, 1]) > 0

@@ -22,8 +22,10 @@ __all__ = ["time_grid", "step", "ramp", "trapezoid_profile", "trapezoid", "Strai
            "Manoeuvre", "manoeuvre"]
 
 
-def _check(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+def check_number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    """``value`` as a finite float, or a :class:`ConfigError` naming ``name``, the range and the value."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value):
         raise ConfigError(f"{name}: expected a finite number, got {value!r}")
     if positive and value <= 0:
         raise ConfigError(f"{name}: expected a value > 0, got {value!r}")
@@ -34,15 +36,15 @@ def _check(name: str, value, *, positive: bool = False, nonneg: bool = False) ->
 
 def time_grid(duration: float, ts: float = 0.01) -> np.ndarray:
     """Sample times [s] 0, ts, ..., duration."""
-    duration = _check("duration", duration, positive=True)
-    ts = _check("ts", ts, positive=True)
+    duration = check_number("duration", duration, positive=True)
+    ts = check_number("ts", ts, positive=True)
     return np.arange(int(round(duration / ts)) + 1) * ts
 
 
 def step(amplitude: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float = 0.01) -> np.ndarray:
     """Step of ``amplitude`` [rad] at ``t0`` [s]: r_k = amplitude for t_k >= t0, else 0."""
-    a = _check("amplitude", amplitude)
-    t0 = _check("t0", t0, nonneg=True)
+    a = check_number("amplitude", amplitude)
+    t0 = check_number("t0", t0, nonneg=True)
     t = time_grid(duration, ts)
     if t0 > t[-1]:
         raise ConfigError(f"t0: expected a set-point change within the run [0, {t[-1]:g}] s, got {t0:g}")
@@ -52,12 +54,12 @@ def step(amplitude: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: flo
 def ramp(slope: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float = 0.01,
          amplitude: float | None = None) -> np.ndarray:
     """Ramp of ``slope`` [rad/s] starting at ``t0`` [s], held once it reaches ``amplitude`` [rad] (if given)."""
-    s = _check("slope", slope)
-    t0 = _check("t0", t0, nonneg=True)
+    s = check_number("slope", slope)
+    t0 = check_number("t0", t0, nonneg=True)
     t = time_grid(duration, ts)
     r = s * np.clip(t - t0, 0.0, None)
     if amplitude is not None:
-        a = _check("amplitude", amplitude)
+        a = check_number("amplitude", amplitude)
         r = np.clip(r, -abs(a), abs(a))
     return r
 
@@ -69,10 +71,10 @@ def trapezoid_profile(distance: float, v_max: float, a_max: float, ts: float = 0
     a triangular profile when ``distance`` is too short to reach ``v_max``.
     The last sample is exactly ``distance``; sample 0 is 0.
     """
-    d = _check("distance", distance)
-    v = _check("v_max", v_max, positive=True)
-    a = _check("a_max", a_max, positive=True)
-    ts = _check("ts", ts, positive=True)
+    d = check_number("distance", distance)
+    v = check_number("v_max", v_max, positive=True)
+    a = check_number("a_max", a_max, positive=True)
+    ts = check_number("ts", ts, positive=True)
     L = abs(d)
     if L == 0.0:
         return np.zeros(1)
@@ -97,7 +99,7 @@ def trapezoid(distance: float = 1.0, v_max: float = 2.0, a_max: float = 5.0, t0:
     ``distance`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s^2].
     """
     t = time_grid(duration, ts)
-    t0 = _check("t0", t0, nonneg=True)
+    t0 = check_number("t0", t0, nonneg=True)
     prof = trapezoid_profile(distance, v_max, a_max, ts)
     k0 = int(round(t0 / ts))
     r = np.full(len(t), prof[-1])
@@ -150,14 +152,14 @@ class Manoeuvre:
 def _wheel_travel(seg, b: float) -> tuple[float, float, float, float]:
     """(left, right) rim travel [m], centre path length [m] and heading change [rad] of one segment."""
     if isinstance(seg, Straight):
-        d = _check("Straight.distance", seg.distance)
+        d = check_number("Straight.distance", seg.distance)
         return d, d, d, 0.0
     if isinstance(seg, Turn):
-        a = _check("Turn.angle", seg.angle)
+        a = check_number("Turn.angle", seg.angle)
         return -a * b / 2, a * b / 2, 0.0, a
     if isinstance(seg, Arc):
-        R = _check("Arc.radius", seg.radius, positive=True)
-        a = _check("Arc.angle", seg.angle)
+        R = check_number("Arc.radius", seg.radius, positive=True)
+        a = check_number("Arc.angle", seg.angle)
         # Centre of the turn on the left for a > 0: inner (left) wheel on R - b/2, outer on R + b/2.
         return (R - b / 2) * a, (R + b / 2) * a, R * abs(a), a
     raise ConfigError(f"manoeuvre segment: expected Straight, Turn or Arc, got {seg!r}")
@@ -179,12 +181,12 @@ def manoeuvre(segments, wheel_radius: float, track_width: float, *, v_max: float
     wheel_radius, track_width : float
         From the model (:class:`wmr_sim.model.RobotIndex`), not typed twice.
     """
-    r = _check("wheel_radius", wheel_radius, positive=True)
-    b = _check("track_width", track_width, positive=True)
+    r = check_number("wheel_radius", wheel_radius, positive=True)
+    b = check_number("track_width", track_width, positive=True)
     if not segments:
         raise ConfigError("manoeuvre: expected at least one segment, got none")
-    n0 = int(round(_check("t0", t0, nonneg=True) / ts))
-    npause = int(round(_check("pause", pause, nonneg=True) / ts))
+    n0 = int(round(check_number("t0", t0, nonneg=True) / ts))
+    npause = int(round(check_number("pause", pause, nonneg=True) / ts))
     wl = [np.zeros(n0)]
     wr = [np.zeros(n0)]
     poses = [np.zeros((n0, 3))]
@@ -212,7 +214,7 @@ def manoeuvre(segments, wheel_radius: float, track_width: float, *, v_max: float
         wl.append(np.full(npause, L))
         wr.append(np.full(npause, R_))
         poses.append(np.tile([x, y, h], (npause, 1)))
-    nh = int(round(_check("hold", hold, nonneg=True) / ts))
+    nh = int(round(check_number("hold", hold, nonneg=True) / ts))
     wl.append(np.full(nh, L))
     wr.append(np.full(nh, R_))
     poses.append(np.tile([x, y, h], (nh, 1)))
