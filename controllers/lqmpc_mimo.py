@@ -53,7 +53,7 @@ import math
 
 import control as ct
 import numpy as np
-from scipy.linalg import block_diag, solve_discrete_lyapunov
+from scipy.linalg import block_diag, solve_discrete_are, solve_discrete_lyapunov
 
 from .base import Controller
 from .errors import SolverError, TuningError, check_bool, check_int, check_real
@@ -61,13 +61,24 @@ from .lqmpc import _lp_max, steady_state_map
 from .models import DiscreteModel, discretise
 from .qp import SOLVERS, DenseQP
 
-__all__ = ["LQMPCMIMO", "LQMPC_MIMO_DEFAULTS", "stacked_model", "heading_weight_matrix",
-           "autonomous_model_mimo", "lqmpc_mimo_design", "mcas_mimo"]
+__all__ = ["LQMPCMIMO", "LQMPC_MIMO_DEFAULTS", "OBSERVERS", "stacked_model", "heading_weight_matrix",
+           "autonomous_model_mimo", "lqmpc_mimo_design", "mcas_mimo", "input_observer_gain",
+           "augmented_model", "SIGMA_Y", "SIGMA_D"]
+
+#: Disturbance estimators: "output" = independent model, d = y - C x^ (Eqs. 30-31, the paper's);
+#: "input" = Kalman filter on [angle, speed, input disturbance d_u] per wheel.
+OBSERVERS = ("output", "input")
+#: Input observer, measurement noise [rad]: the odometer quantisation, one count q = 1.64 mrad of
+#: wheel angle, uniform rounding error, standard deviation q / sqrt(12).
+SIGMA_Y = 1.64e-3 / math.sqrt(12.0)
+#: Input observer, process noise [V per sample]: random-walk step of the input disturbance d_u
+#: (docs/controllers.md: chosen on the MuJoCo braking scenarios against rest chatter).
+SIGMA_D = 0.03
 
 #: Defaults: the paper's LQ-MPC tuning per wheel (R = 0.045, n_c = 1, n_a = 18), 12 V,
 #: and the heading weight chosen on the MuJoCo braking scenario (docs/controllers.md).
 LQMPC_MIMO_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "wh": 4.0, "constrained": False, "umax": 12.0,
-                       "solver": "daqp"}
+                       "solver": "daqp", "observer": "output"}
 
 
 def heading_weight_matrix(wh: float) -> np.ndarray:
@@ -99,6 +110,56 @@ def stacked_model(models) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
     Kxr = block_diag(mats[0][3], mats[1][3])
     Kur = np.diag([mats[0][4], mats[1][4]])
     return A, B, C, Kxr, Kur, float(ml.ts)
+
+
+def augmented_model(A, B, C) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One wheel with a constant input disturbance: x_a = [x; d_u], x+ = A x + B (u + d_u), d_u+ = d_u.
+
+    Returns ``A_aug (n+1, n+1), B_aug (n+1, 1), C_aug (1, n+1)``. Observable for this plant: an
+    input disturbance is observable unless the model has a zero at z = 1 (it has a pole there).
+    """
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    B = np.asarray(B, float).reshape(n, 1)
+    C = np.asarray(C, float).reshape(1, n)
+    Aa = np.block([[A, B], [np.zeros((1, n)), np.ones((1, 1))]])
+    Ba = np.vstack([B, np.zeros((1, 1))])
+    Ca = np.hstack([C, np.zeros((1, 1))])
+    return Aa, Ba, Ca
+
+
+def input_observer_gain(A, B, C, sigma_y: float = SIGMA_Y, sigma_d: float = SIGMA_D) -> dict:
+    r"""Steady-state Kalman gain of one wheel's augmented model (:func:`augmented_model`).
+
+    Noise model: the disturbance is a random walk, :math:`d_{u,k+1} = d_{u,k} + w_k`,
+    :math:`w \sim N(0, \sigma_d^2)` [V]; the angle and speed states carry no process noise
+    (the model's own error shows up as d_u); the measured angle carries the quantisation
+    error, :math:`v \sim N(0, \sigma_y^2)`. The prior covariance P solves the DARE
+    ``solve_discrete_are(A_aug', C_aug', Q_n, R_n)``; the filter ("current estimator") gain
+    is :math:`M = P C^T (C P C^T + R_n)^{-1}` and the predictor gain :math:`L = A_{aug} M`.
+
+    Returns
+    -------
+    dict
+        ``M`` (n+1,): measurement update :math:`\hat x_{k|k} = \hat x_{k|k-1} + M (y_k - C \hat x_{k|k-1})`;
+        ``L`` (n+1, 1); ``P``; ``A``, ``B``, ``C`` of the augmented model; ``poles``: the
+        eigenvalues of :math:`A_{aug} - L C_{aug}` (the estimation error dynamics).
+    """
+    sigma_y = check_real("sigma_y", sigma_y, lo=0.0, lo_open=True, unit="rad")
+    sigma_d = check_real("sigma_d", sigma_d, lo=0.0, lo_open=True, unit="V")
+    Aa, Ba, Ca = augmented_model(A, B, C)
+    n1 = Aa.shape[0]
+    Qn = np.zeros((n1, n1))
+    Qn[-1, -1] = sigma_d ** 2
+    Rn = np.array([[sigma_y ** 2]])
+    P = solve_discrete_are(Aa.T, Ca.T, Qn, Rn)
+    P = 0.5 * (P + P.T)
+    M = (P @ Ca.T / float((Ca @ P @ Ca.T + Rn)[0, 0])).ravel()
+    L = Aa @ M.reshape(-1, 1)
+    poles = np.linalg.eigvals(Aa - L @ Ca)
+    if not np.all(np.abs(poles) < 1.0):
+        raise SolverError(f"input observer: error dynamics not stable (poles {poles})")
+    return {"M": M, "L": L, "P": P, "A": Aa, "B": Ba, "C": Ca, "poles": poles}
 
 
 def autonomous_model_mimo(A, B, K, Kxr, Kur, nc: int, na: int):
@@ -273,8 +334,18 @@ class LQMPCMIMO(Controller):
     extra heading weight; ``wh = 0`` gives exactly two decoupled SISO laws
     (:class:`~controllers.lqmpc.LQMPC` per wheel, same r, nc, na).
 
-    Observer: an independent model per wheel driven by the applied voltages,
-    :math:`d = y - C \hat x` (one output disturbance per wheel, Eqs. 30-31).
+    Observer (``observer``):
+
+    - ``"output"`` (the paper's): an independent model per wheel driven by the applied
+      voltages, :math:`d = y - C \hat x` (one output disturbance per wheel, Eqs. 30-31);
+      targets :math:`x_{ss} = K_{xr}(r - d)`. With ``wh = 0`` the law is exactly two
+      :class:`~controllers.lqmpc.LQMPC`.
+    - ``"input"``: a steady-state Kalman filter per wheel on the augmented state
+      [angle, speed, d_u] with a constant (random-walk) input disturbance d_u [V]
+      (:func:`input_observer_gain`; measured output the odometer angle); the law uses
+      the filtered state and cancels the estimate, :math:`x_{ss} = K_{xr} r`,
+      :math:`u_{ss} = K_{ur} r - \hat d_u`. A load torque on a wheel is then rejected by the
+      observer (integral action on the input) instead of growing as a model mismatch.
 
     Modes (``constrained``): False (default) = saturation only, each voltage clipped to
     +-umax; True = a QP over the 2 n_c moves on the maximal controlled admissible set
@@ -303,12 +374,19 @@ class LQMPCMIMO(Controller):
         Bound on both voltages [V] (> 0).
     solver : {"daqp", "osqp"}
         QP back-end.
+    observer : {"output", "input"}
+        Disturbance estimate (above).
+    sigma_d : float
+        Input observer: random-walk step of d_u per sample [V] (:data:`SIGMA_D`).
+    sigma_y : float
+        Input observer: measurement noise [rad] (:data:`SIGMA_Y`, one count / sqrt(12)).
     """
 
     mimo = True
 
     def __init__(self, model=None, r: float = 0.045, nc: int = 1, na: int = 18, wh: float = 4.0,
-                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp"):
+                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp", observer: str = "output",
+                 sigma_d: float = SIGMA_D, sigma_y: float = SIGMA_Y):
         if model is None:
             model = discretise()
         models = (model, model) if isinstance(model, DiscreteModel) else tuple(model)
@@ -324,6 +402,9 @@ class LQMPCMIMO(Controller):
         if solver not in SOLVERS:
             raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
         self.solver = solver
+        if observer not in OBSERVERS:
+            raise TuningError(f"observer: expected one of {OBSERVERS}, got {observer!r}")
+        self.observer = observer
         self.preview = self.na + 1
         self.fallbacks = 0
         self.max_violation = 0.0
@@ -336,9 +417,21 @@ class LQMPCMIMO(Controller):
         self.n, self.m, self.p = n, m, p
         self.design = d = lqmpc_mimo_design(A, B, C, Kxr, Kur, self.r, self.wh, self.nc, self.na)
         self.K = d["K"]
+        inp = observer == "input"
+        self.obs = None
+        if inp:
+            # One Kalman filter per wheel on [angle, speed, d_u] (wheels' models are independent).
+            self.obs = [input_observer_gain(mw.A, mw.B, mw.C, sigma_y, sigma_d) for mw in models]
+            self.sigma_d, self.sigma_y = float(sigma_d), float(sigma_y)
+            nw = n // m                                   # states per wheel
+            self._obs_idx = tuple(tuple(range(i * nw, (i + 1) * nw)) for i in range(m))
+            self._obs_M = tuple(tuple(float(v) for v in o["M"]) for o in self.obs)
         nr = max(self.na - 1, 0)
         na1 = self.preview
-        # Measurement vector meas = [x^ (n), d (p), r_0 preview (na+1), r_1 preview (na+1)].
+        # Measurement vector meas = [x^ (n), d (p), r_0 preview (na+1), r_1 preview (na+1)], where d is
+        # the output disturbance ("output": x_ss = Kxr (r - d), u_ss = Kur (r - d), Eqs. 32-33) or the
+        # input disturbance d_u ("input": x_ss = Kxr r, u_ss = Kur r - d_u, i.e. Eq. 32 with the
+        # right-hand side [r; -B d_u]); the deviation model Psi, K_Z, S is the same for both.
         nm = n + p + p * na1
 
         def ridx(j, i):                          # r_j at preview index i (r_{k+i})
@@ -346,7 +439,8 @@ class LQMPCMIMO(Controller):
 
         Mx = np.zeros((n, nm))                   # x~ = x^ - Kxr (r_inf - d)
         Mx[:, :n] = np.eye(n)
-        Mx[:, n:n + p] = Kxr
+        if not inp:
+            Mx[:, n:n + p] = Kxr
         for j in range(p):
             Mx[:, ridx(j, self.na)] -= Kxr[:, j]
         Mr = np.zeros((p * nr, nm))              # rho_i = r_{k+1+i} - r_inf (time-major blocks of p)
@@ -355,8 +449,8 @@ class LQMPCMIMO(Controller):
                 Mr[i * p + j, ridx(j, 1 + i)] = 1.0
                 Mr[i * p + j, ridx(j, self.na)] -= 1.0
         Mc = d["Lx"] @ Mx + d["Lr"] @ Mr         # Eq. (45): c = Mc @ meas
-        Mu = np.zeros((m, nm))                   # u_ss(r_inf) = Kur (r_inf - d)
-        Mu[:, n:n + p] = -Kur
+        Mu = np.zeros((m, nm))                   # u_ss(r_inf) = Kur (r_inf - d)  or  Kur r_inf - d_u
+        Mu[:, n:n + p] = -np.eye(m) if inp else -Kur
         for j in range(p):
             Mu[:, ridx(j, self.na)] += Kur[:, j]
         KZ = d["KZ"]
@@ -389,7 +483,10 @@ class LQMPCMIMO(Controller):
             self._Gf = 2.0 * (np.hstack([d["Sxc"].T, d["Scr"]]) @ Mfree)
             self._qp = DenseQP(2.0 * d["Sc"], self._Fc, simple_bounds=False, solver=solver)
             self._t = mc["t"][:half].copy()
-            self._uss_rows = Mu[mc["input"][:half]]      # u_ss of the input each row bounds
+            # u_ss of the input each row bounds: the total voltage u_ss + K_Z Psi^j Z is bounded, so the
+            # set F Z <= t (for u - u_ss) is shifted by u_ss (non-zero with Kur != 0 or the -d_u term).
+            self._uss_rows = Mu[mc["input"][:half]]
+            self._shift = bool(np.any(self.Kur)) or inp
             self._lo = np.empty(half)
             self._up = np.empty(half)
             self._f = np.empty(m * self.nc)
@@ -399,13 +496,19 @@ class LQMPCMIMO(Controller):
     @property
     def params(self) -> dict:
         return {"r": self.r, "nc": self.nc, "na": self.na, "wh": self.wh, "constrained": self.constrained,
-                "umax": self.umax, "solver": self.solver, "ts": self.ts,
+                "umax": self.umax, "solver": self.solver, "observer": self.observer, "ts": self.ts,
                 "mcas_rows": None if self.mcas is None else int(self.mcas["F"].shape[0])}
 
+    @property
+    def input_disturbance(self) -> tuple[float, float] | None:
+        """Current estimate of the input disturbances (d_u,l, d_u,r) [V] ("input" observer), else None."""
+        return None if self.obs is None else (float(self._du[0]), float(self._du[1]))
+
     def reset(self, y0=0.0, u0=0.0) -> None:
-        """Rest at wheel angles ``y0`` (scalar for both, or (left, right)): x^ = K_xr y0, d = 0."""
+        """Rest at wheel angles ``y0`` (scalar for both, or (left, right)): x^ = K_xr y0, d = 0 (d_u = 0)."""
         y0 = np.broadcast_to(np.asarray(y0, float), (self.p,))
         self._x = [float(v) for v in self.Kxr @ y0]
+        self._du = [0.0] * self.m
         self.fallbacks = 0
         self.max_violation = 0.0
 
@@ -423,6 +526,16 @@ class LQMPCMIMO(Controller):
         d1 = float(y_right)
         for j, c in cr[1]:
             d1 -= c * x[j]                                               # Eq. (31): d = y - C x^
+        if self.obs is not None:
+            # Input observer, measurement update with the innovations d0, d1 (x^_k|k, d_u,k|k).
+            x = list(x)
+            du = self._du
+            for w, e in ((0, d0), (1, d1)):
+                Mw = self._obs_M[w]
+                for i, j in enumerate(self._obs_idx[w]):
+                    x[j] += Mw[i] * e
+                du[w] += Mw[-1] * e
+            d0, d1 = du
         us = []
         for gx, gd, (gl, gr) in zip(self._gx, self._gd, self._gr):
             u = gl.dot(r_left) + gr.dot(r_right) + gd[0] * d0 + gd[1] * d1
@@ -438,8 +551,9 @@ class LQMPCMIMO(Controller):
         if not (math.isfinite(ul) and math.isfinite(ur)):
             raise ValueError(f"y, r_preview: expected finite values, got y=({y_left!r}, {y_right!r}), "
                              f"r_k=({r_left[0]!r}, {r_right[0]!r})")
-        # Independent model driven by the applied inputs (Eq. 30).
-        u = (ul, ur)
+        # Independent model driven by the applied inputs (Eq. 30); input observer: time update
+        # x^_k+1|k = A x^_k|k + B (u_k + d_u,k|k).
+        u = (ul, ur) if self.obs is None else (ul + d0, ur + d1)
         xn = []
         for arow, brow in zip(self._Arows, self._Bcols):
             v = 0.0
@@ -461,7 +575,7 @@ class LQMPCMIMO(Controller):
         meas[n + p + na1:] = r_right
         np.dot(self._Gf, meas, out=self._f)
         np.dot(self._Fm, meas, out=self._off)
-        if np.any(self.Kur):
+        if self._shift:
             uss = self._uss_rows @ meas
             np.subtract(self._t - uss, self._off, out=self._up)
             np.subtract(-self._t - uss, self._off, out=self._lo)

@@ -9,7 +9,9 @@ pid       kp [V/rad], tau_i [s], tau_d [s], n, umax [V], constrained (anti-windu
 gpc       ny, nu, na, lam, umax [V], constrained (QP), dumax [V/sample or none], solver
 lqmpc     r, nc, na, umax [V], constrained (QP on the MCAS; false = saturation only), solver
 lqmpc-    r, nc, na, wh (extra heading weight; 0 = two decoupled lqmpc laws), umax [V],
-mimo      constrained, solver: ONE coupled law for both wheels (beyond the paper)
+mimo      constrained, solver, observer ("output": independent model, Eqs. 30-31;
+          "input": Kalman filter with an input disturbance): ONE coupled law for both
+          wheels (beyond the paper)
 gpc       + tpole (T-filter pole in [0, 1); 0 = no filter), tord (T-filter order)
 ========  ==========================================================================
 
@@ -31,25 +33,29 @@ from .base import Controller
 from .errors import TuningError, check_bool, check_int
 from .gpc import GPC, GPC_DEFAULTS
 from .lqmpc import LQMPC, LQMPC_DEFAULTS
-from .lqmpc_mimo import LQMPC_MIMO_DEFAULTS, LQMPCMIMO
+from .lqmpc_mimo import LQMPC_MIMO_DEFAULTS, OBSERVERS, LQMPCMIMO
 from .models import DiscreteModel
 from .pid import PID, PID_DEFAULTS
 from .qp import SOLVERS
 
 __all__ = ["build", "build_loop", "is_mimo", "parse_params", "parse_value", "CONTROLLERS", "PARAM_KINDS",
-           "defaults"]
+           "PARAM_CHOICES", "defaults"]
 
 CONTROLLERS = {"pid": PID, "gpc": GPC, "lqmpc": LQMPC, "lqmpc-mimo": LQMPCMIMO}
 
-#: Kind of each parameter: "int", "real", "bool", "real_or_none", "solver".
+#: Kind of each parameter: "int", "real", "bool", "real_or_none", "solver" (a QP back-end, one of
+#: controllers.qp.SOLVERS), "choice" (one of PARAM_CHOICES[name][param]).
 PARAM_KINDS = {
     "pid": {"kp": "real", "tau_i": "real", "tau_d": "real", "n": "real", "umax": "real", "constrained": "bool"},
     "gpc": {"ny": "int", "nu": "int", "na": "int", "lam": "real", "umax": "real", "constrained": "bool",
             "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int"},
     "lqmpc": {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver"},
     "lqmpc-mimo": {"r": "real", "nc": "int", "na": "int", "wh": "real", "umax": "real", "constrained": "bool",
-                   "solver": "solver"},
+                   "solver": "solver", "observer": "choice"},
 }
+
+#: Allowed values of each "choice" parameter.
+PARAM_CHOICES = {"lqmpc-mimo": {"observer": OBSERVERS}}
 
 _DEFAULTS = {"pid": PID_DEFAULTS, "gpc": GPC_DEFAULTS, "lqmpc": LQMPC_DEFAULTS, "lqmpc-mimo": LQMPC_MIMO_DEFAULTS}
 
@@ -71,12 +77,19 @@ def _check_name(name) -> None:
         raise TuningError(f"name: expected one of {sorted(CONTROLLERS)}, got {name!r}")
 
 
-def parse_value(param: str, value, kind: str):
+def parse_value(param: str, value, kind: str, choices=None):
     """Convert one value, possibly a CLI string (``"28"``, ``"0.045"``, ``"true"``, ``"none"``).
 
     Non-string values are returned unchanged (they are range-checked by the
-    controller). Raises :class:`TuningError` naming ``param``.
+    controller). A "choice" must be one of ``choices`` (matched case-insensitively).
+    Raises :class:`TuningError` naming ``param``.
     """
+    if kind == "choice":
+        allowed = tuple(choices or ())
+        s = value.strip().lower() if isinstance(value, str) else value
+        if s not in allowed:
+            raise TuningError(f"{param}: expected one of {allowed}, got {value!r}")
+        return s
     if not isinstance(value, str):
         return value
     s = value.strip()
@@ -118,7 +131,7 @@ def parse_params(name: str, params: dict | None) -> dict:
     for k, v in (params or {}).items():
         if k not in kinds:
             raise TuningError(f"{name}: unknown parameter {k!r}; expected one of {sorted(kinds)}")
-        out[k] = parse_value(k, v, kinds[k])
+        out[k] = parse_value(k, v, kinds[k], PARAM_CHOICES.get(name, {}).get(k))
     return out
 
 
