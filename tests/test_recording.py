@@ -203,7 +203,9 @@ def test_replay_web_serves_on_loopback_only_and_stops(tmp_path, mujoco_run):
     grpc, http = _free_port(), _free_port()
     proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "replay", "--web", "--port", str(grpc),
                              "--web-viewer-port", str(http), str(rrd)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True)
+                            stderr=subprocess.PIPE, start_new_session=True,
+                            # a background test run inherits SIGINT ignored: restore a terminal's
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         t = time.monotonic()
         status = None

@@ -372,9 +372,16 @@ plant.timestep = [0.001, 0.05]
     assert len(_rows(tmp_path / "o")) == 4
 
 
+def _default_sigint():
+    # A test run started in the background (nohup, `&`, some CI runners) inherits SIGINT ignored, and
+    # Python then installs no KeyboardInterrupt handler: give the sweep the disposition of a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start(args, cwd):
     return subprocess.Popen([sys.executable, "-m", "wmr_sim", "sweep", *args], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
 
 
 def _wait_for_traces(out: Path, n: int, proc, timeout: float = 60.0) -> None:
@@ -403,7 +410,11 @@ def _check_complete_files(out: Path) -> set[str]:
 
 
 def test_ctrl_c_stops_cleanly_keeps_finished_runs_and_resume_finishes(tmp_path):
-    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 10").replace("duration = 0.6", "duration = 1.0"))
+    # 240 runs in batches of 16: far more than the batches already handed to the two workers when the
+    # first results land, so the interrupt always finds work still queued (60 runs could all be in
+    # flight by then on a slow machine).
+    n = 240
+    spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 40").replace("duration = 0.6", "duration = 1.0"))
     out = tmp_path / "out"
     proc = _start([str(spec), "--out", str(out), "--workers", "2"], tmp_path)
     _wait_for_traces(out, 4, proc)
@@ -413,14 +424,14 @@ def test_ctrl_c_stops_cleanly_keeps_finished_runs_and_resume_finishes(tmp_path):
     assert "interrupted" in err and "--resume" in err
     rows = _rows(out)
     stored = {r["run_id"] for r in rows}
-    assert 4 <= len(rows) < 60
+    assert 4 <= len(rows) < n
     assert stored == {p.stem for p in (out / "traces").glob("*.npz")}       # each finished run, whole
     assert not list(out.rglob("*.tmp"))
     m = json.loads((out / "manifest.json").read_text())
     assert m["sessions"][-1]["status"] == "interrupted" and m["runs_stored"] == len(rows)
-    res = run_sweep(spec, out, executor="inline", resume=True, show_progress=False)
-    assert res.skipped == len(rows) and res.ran == 60 - len(rows)
-    assert len(_rows(out)) == 60
+    res = run_sweep(spec, out, executor="local", workers=2, resume=True, show_progress=False)
+    assert res.skipped == len(rows) and res.ran == n - len(rows)
+    assert len(_rows(out)) == n
 
 
 def test_killed_sweep_leaves_no_half_written_file(tmp_path):
