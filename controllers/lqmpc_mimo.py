@@ -43,7 +43,8 @@ Everything else is :mod:`controllers.lqmpc` with vectors: LQR K = dlqr(A, B,
 C' Q_y C, r I), steady state x_ss = K_xr (r - d), the autonomous model in
 deviations from the last previewed references (n_c moves of 2 inputs and the
 n_a-sample preview of both references), the cost matrix from a Lyapunov
-equation, the independent-model disturbance estimate per wheel, saturation
+equation, the independent-model disturbance estimate per wheel (or, with
+observer="input", a Kalman filter per wheel estimating an input disturbance d_u), saturation
 only or a QP on the maximal controlled admissible set of both voltages.
 """
 from __future__ import annotations
@@ -76,7 +77,10 @@ SIGMA_Y = 1.64e-3 / math.sqrt(12.0)
 SIGMA_D = 0.03
 
 #: Defaults: the paper's LQ-MPC tuning per wheel (R = 0.045, n_c = 1, n_a = 18), 12 V,
-#: and the heading weight chosen on the MuJoCo braking scenario (docs/controllers.md).
+#: the heading weight chosen on the MuJoCo braking scenario, and the paper's output-disturbance
+#: observer. observer="input" measures better on the braking scenarios (docs/controllers.md) but
+#: is not the default yet: with it wh = 0 is no longer two lqmpc laws, which experiments/beyond.py
+#: and tests/test_sweep_mimo.py rely on (see the docs).
 LQMPC_MIMO_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "wh": 4.0, "constrained": False, "umax": 12.0,
                        "solver": "daqp", "observer": "output"}
 

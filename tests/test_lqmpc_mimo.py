@@ -75,7 +75,7 @@ def prediction(x0, d, rl, rr, K, wh, nc, steps=300):
 def test_zero_coupling_equals_two_siso_laws(nc, na, umax):
     """wh = 0: the coupled law is exactly two decoupled LQ-MPC laws, step by step (saturation too)."""
     rng = np.random.default_rng(nc * 100 + na)
-    mm = LQMPCMIMO(wh=0.0, nc=nc, na=na, umax=umax)
+    mm = LQMPCMIMO(wh=0.0, nc=nc, na=na, umax=umax, observer="output")
     sl, sr = LQMPC(nc=nc, na=na, umax=umax), LQMPC(nc=nc, na=na, umax=umax)
     mm.reset()
     sl.reset()
@@ -94,14 +94,14 @@ def test_zero_coupling_equals_two_siso_laws(nc, na, umax):
 
 def test_zero_coupling_constrained_equals_two_constrained_siso_laws():
     """wh = 0, constrained: the MCAS of the pair is the product of the SISO sets, the QP separates."""
-    mm = LQMPCMIMO(wh=0.0, nc=6, na=18, constrained=True)
+    mm = LQMPCMIMO(wh=0.0, nc=6, na=18, constrained=True, observer="output")
     sl, sr = LQMPC(nc=6, na=18, constrained=True), LQMPC(nc=6, na=18, constrained=True)
     r = setpoints.step(3.0, 0.2, 1.5)
     ref = np.column_stack([r, -0.7 * r])
     tr = run_closed_loop(LinearPlant(), mm, ref)
     tr2 = run_closed_loop(LinearPlant(), [sl, sr], ref)
     np.testing.assert_allclose(tr.u, tr2.u, atol=1e-9)
-    sat = run_closed_loop(LinearPlant(), LQMPCMIMO(wh=0.0, nc=6, na=18), ref)
+    sat = run_closed_loop(LinearPlant(), LQMPCMIMO(wh=0.0, nc=6, na=18, observer="output"), ref)
     assert np.max(np.abs(tr.u - sat.u)) > 0.5             # the constraints shaped the moves (predicted bound active)
     assert mm.fallbacks == sl.fallbacks + sr.fallbacks == 0
     # Where one wheel's QP is infeasible the coupled law falls back for both (one QP): the
@@ -112,7 +112,7 @@ def test_zero_coupling_constrained_equals_two_constrained_siso_laws():
 def test_na0_equals_coupled_lqr(wh, nc):
     """n_a = 0 (no preview): the coupled law is the 2x2 LQR u = -K (x - x_ss), K from scipy's DARE."""
     K = lqr(wh)
-    c = LQMPCMIMO(wh=wh, nc=nc, na=0, umax=1e6)
+    c = LQMPCMIMO(wh=wh, nc=nc, na=0, umax=1e6, observer="output")
     np.testing.assert_allclose(c.K, K, rtol=1e-8, atol=1e-10)
     rng = np.random.default_rng(7)
     for _ in range(10):
@@ -128,7 +128,7 @@ def test_na0_equals_coupled_lqr(wh, nc):
 def test_unconstrained_equals_least_squares_of_the_explicit_prediction(nc, na):
     wh = 4.0
     K = lqr(wh)
-    c = LQMPCMIMO(wh=wh, nc=nc, na=na, umax=1e6)
+    c = LQMPCMIMO(wh=wh, nc=nc, na=na, umax=1e6, observer="output")
     rng = np.random.default_rng(nc + na)
     for _ in range(4):
         x0 = rng.standard_normal(4)
@@ -144,7 +144,7 @@ def test_unconstrained_equals_least_squares_of_the_explicit_prediction(nc, na):
 def test_constrained_equals_scipy_qp_on_random_instances():
     nc, na, wh, umax = 5, 18, 4.0, 12.0
     K = lqr(wh)
-    c = LQMPCMIMO(wh=wh, nc=nc, na=na, constrained=True, umax=umax)
+    c = LQMPCMIMO(wh=wh, nc=nc, na=na, constrained=True, umax=umax, observer="output")
     rng = np.random.default_rng(11)
     checked = active = 0
     for _ in range(50):
@@ -224,7 +224,7 @@ def test_straight_move_is_the_siso_response_for_any_heading_weight():
     r = setpoints.step(1.0, 1.0, 3.0)
     tr0 = run_closed_loop(LinearPlant(), [build("lqmpc"), build("lqmpc")], r)
     for wh in (0.0, 4.0, 20.0):
-        tr = run_closed_loop(LinearPlant(), LQMPCMIMO(wh=wh), r)
+        tr = run_closed_loop(LinearPlant(), LQMPCMIMO(wh=wh, observer="output"), r)
         np.testing.assert_allclose(tr.u, tr0.u, atol=1e-9)
 
 
@@ -266,7 +266,9 @@ def test_braking_one_wheel_on_mujoco_coupled_holds_heading():
     """0.3 N m braking torque on the left wheel during a 20 rad straight move (MuJoCo robot).
 
     The coupled law corrects the heading with both motors: its peak |heading error| is
-    clearly below that of two decoupled laws, while the distance tracking is the same.
+    clearly below that of two decoupled laws. With the output observer (the coupling alone) the
+    distance tracking is the same; the default input observer also rejects the torque on the
+    distance.
     """
     plant = MujocoPlant()
     ref = setpoints.trapezoid(distance=20.0, v_max=5.0, a_max=10.0, t0=0.5, duration=7.0)
@@ -275,14 +277,138 @@ def test_braking_one_wheel_on_mujoco_coupled_holds_heading():
     dist = np.zeros((n, 2))
     dist[(t >= 2.0) & (t < 3.5), 0] = -0.3
     res = {}
-    for name, ctrl in (("decoupled", [build("lqmpc"), build("lqmpc")]), ("coupled", build("lqmpc-mimo"))):
+    for name, ctrl in (("decoupled", [build("lqmpc"), build("lqmpc")]), ("coupled", build("lqmpc-mimo")),
+                       ("coupled-output", build("lqmpc-mimo", {"observer": "output"}))):
         tr = run_closed_loop(plant, ctrl, ref, disturbance=dist)
         s_err = 0.5 * (tr.y[:, 0] + tr.y[:, 1]) - ref
         res[name] = (np.max(np.abs(tr.pose[:, 2])), np.max(np.abs(s_err)), abs(s_err[-1]), np.max(np.abs(tr.u)))
     (h_dec, s_dec, f_dec, _), (h_cpl, s_cpl, f_cpl, u_cpl) = res["decoupled"], res["coupled"]
+    h_out, s_out, f_out, _ = res["coupled-output"]
     print(f"\npeak |yaw| decoupled {np.degrees(h_dec):.2f} deg, coupled {np.degrees(h_cpl):.2f} deg; "
           f"peak distance error {s_dec:.4f} / {s_cpl:.4f} rad")
     assert h_dec > np.radians(3.0)                    # the disturbance turns the decoupled robot
     assert h_cpl < 0.7 * h_dec                        # coupled: clearly better heading
-    assert abs(s_cpl - s_dec) <= 0.05 * s_dec         # distance tracked the same
-    assert f_cpl < 0.01 and f_dec < 0.01 and u_cpl <= 12.0
+    assert h_out < 0.7 * h_dec                        # the coupling alone already helps
+    assert abs(s_out - s_dec) <= 0.05 * s_dec         # ... with the distance tracked the same
+    assert s_cpl <= s_dec                             # input observer: distance no worse
+    if controllers.defaults("lqmpc-mimo")["observer"] == "input":
+        assert h_cpl < h_out                          # and the heading better than the coupling alone
+    assert f_cpl < 0.01 and f_dec < 0.01 and f_out < 0.01 and u_cpl <= 12.0
+
+
+# ----------------------------------------------------------------------------- input-disturbance observer
+def _plant_with_input_disturbance(c, d, r, steps, x0=None):
+    """The discretised model of both wheels, x+ = A x + B (u + d), run by hand with the law ``c``."""
+    x = np.zeros(4) if x0 is None else np.array(x0, float)
+    c.reset(y0=(x[0], x[2]))
+    rl, rr = np.full(c.preview, r[0]), np.full(c.preview, r[1])
+    us, ys = [], []
+    for _ in range(steps):
+        y = C @ x
+        u = np.array(c.step2(y[0], y[1], rl, rr))
+        x = A @ x + B @ (u + d)
+        us.append(u)
+        ys.append(C @ x)
+    return np.array(us), np.array(ys)
+
+
+@pytest.mark.parametrize("constrained", [False, True])
+def test_input_observer_estimates_a_constant_input_disturbance_and_removes_the_offset(constrained):
+    """Known d and r: the estimate converges to d, the output to r, the voltage to -d (zero steady error)."""
+    d, r = np.array([2.5, -1.2]), np.array([1.0, -0.4])
+    c = LQMPCMIMO(observer="input", nc=3, constrained=constrained)
+    us, ys = _plant_with_input_disturbance(c, d, r, 800)
+    np.testing.assert_allclose(c.input_disturbance, d, atol=1e-6)
+    np.testing.assert_allclose(ys[-1], r, atol=1e-7)
+    np.testing.assert_allclose(us[-1], -d, atol=1e-6)
+    assert np.max(np.abs(us)) <= 12.0
+    if constrained:
+        assert c.fallbacks == 0 and c.max_violation <= 1e-9
+    # The output observer on the same plant: an integrating plant with an input disturbance is not
+    # offset-free with the independent model (it settles off the set point or drifts).
+    o = LQMPCMIMO(observer="output", nc=3, constrained=constrained)
+    _, yo = _plant_with_input_disturbance(o, d, r, 800)
+    assert np.max(np.abs(yo[-1] - r)) > 1e-3
+
+
+def test_input_observer_constrained_bounds_the_total_voltage():
+    """The QP bounds u_ss + K_Z Psi^j Z with u_ss = -d_u: with d_u = -9 V only 3 V are left upwards."""
+    d = np.array([-9.0, 0.0])
+    out = {}
+    for shift in (True, False):
+        c = LQMPCMIMO(observer="input", nc=5, constrained=True)
+        c._shift = shift                                  # False: the MCAS of u - u_ss only (wrong)
+        _plant_with_input_disturbance(c, d, (0.0, 0.0), 500)   # settle on the disturbance
+        assert c.input_disturbance[0] == pytest.approx(-9.0, abs=1e-6)
+        x = np.zeros(4)
+        us = []
+        for k in range(300):                              # a 0.6 rad step of the left wheel at k = 5
+            rl = np.where(np.arange(k, k + c.preview) >= 5, 0.6, 0.0)
+            y = C @ x
+            u = np.array(c.step2(y[0], y[1], rl, np.zeros(c.preview)))
+            x = A @ x + B @ (u + d)
+            us.append(u)
+        out[shift] = (np.array(us), c.max_violation, c.fallbacks, C @ x)
+    us, viol, fb, y = out[True]
+    assert fb == 0 and viol <= 1e-9 and np.max(us[:, 0]) <= 12.0
+    assert np.max(us[:, 0]) > 11.0                         # the bound was reached (active)
+    np.testing.assert_allclose(y, [0.6, 0.0], atol=1e-4)
+    assert out[False][1] > 1.0                             # unshifted: the QP asks for > 13 V (clipped)
+
+
+def test_input_observer_gain_is_the_kalman_gain_and_its_error_dynamics_are_stable():
+    """Reference: the Riccati recursion iterated to convergence (not scipy's DARE) on the augmented model."""
+    c = LQMPCMIMO(observer="input")
+    Aa = np.block([[M1.A, M1.B], [np.zeros((1, 2)), np.ones((1, 1))]])
+    Ca = np.array([[1.0, 0.0, 0.0]])
+    Qn = np.diag([0.0, 0.0, c.sigma_d ** 2])
+    Rn = c.sigma_y ** 2
+    assert c.sigma_y == pytest.approx(1.64e-3 / math.sqrt(12))
+    P = np.eye(3)
+    for _ in range(20000):
+        Pn = Aa @ (P - P @ Ca.T @ Ca @ P / (Ca @ P @ Ca.T + Rn)) @ Aa.T + Qn
+        if np.max(np.abs(Pn - P)) < 1e-18:
+            break
+        P = Pn
+    M = (P @ Ca.T / (Ca @ P @ Ca.T + Rn)).ravel()
+    for o in c.obs:
+        np.testing.assert_allclose(o["M"], M, rtol=1e-6)
+        ev = np.linalg.eigvals(Aa - Aa @ M.reshape(3, 1) @ Ca)
+        assert np.all(np.abs(ev) < 1.0)
+        np.testing.assert_allclose(np.sort(np.abs(o["poles"])), np.sort(np.abs(ev)), rtol=1e-6)
+    # Not faster than needed: one count of innovation moves the d_u estimate by well under 0.1 V.
+    assert c.obs[0]["M"][2] * 1.64e-3 < 0.1
+
+
+def test_output_observer_zero_coupling_still_equals_two_siso_laws():
+    mm = LQMPCMIMO(wh=0.0, observer="output")
+    sl, sr = LQMPC(), LQMPC()
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        yl, yr = rng.standard_normal(2)
+        rl, rr = np.cumsum(rng.standard_normal((2, 19)), axis=1)
+        np.testing.assert_allclose(mm.step2(yl, yr, rl, rr), (sl.step(yl, rl), sr.step(yr, rr)), atol=1e-9)
+    assert build("lqmpc-mimo", {"observer": "OUTPUT"}).observer == "output"
+    with pytest.raises(TuningError, match="observer"):
+        build("lqmpc-mimo", {"observer": "kalman"})
+
+
+def test_patch_on_mujoco_coupled_default_beats_decoupled_laws():
+    """experiments/beyond.py friction patch (0.3 N m on the left wheel for 1 s, 2 m straight move).
+
+    The coupled law (default observer) beats the decoupled LQ-MPC; with the input observer it also
+    beats the decoupled GPC, the best decoupled law on this scenario (GPC computed here).
+    """
+    from experiments import beyond
+    plant = MujocoPlant()
+    peak = {}
+    for key, loop in (("coupled", build_loop("lqmpc-mimo")),
+                      ("coupled-input", build_loop("lqmpc-mimo", {"observer": "input"})),
+                      ("lqmpc", build_loop("lqmpc")), ("gpc", build_loop("gpc"))):
+        tr = beyond.disturbance_run(key, "patch", plant, loop=loop)
+        peak[key] = beyond.disturbance_metrics(tr, plant)["max_heading_error_deg"]
+    print(f"\npeak heading error [deg]: {peak}")
+    assert peak["coupled"] < 0.7 * peak["lqmpc"]
+    assert peak["coupled-input"] < peak["gpc"] < peak["lqmpc"]
+    if controllers.defaults("lqmpc-mimo")["observer"] == "input":
+        assert peak["coupled"] < peak["gpc"]
