@@ -76,13 +76,12 @@ SIGMA_Y = 1.64e-3 / math.sqrt(12.0)
 #: (docs/controllers.md: chosen on the MuJoCo braking scenarios against rest chatter).
 SIGMA_D = 0.03
 
-#: Defaults: the paper's LQ-MPC tuning per wheel (R = 0.045, n_c = 1, n_a = 18), 12 V,
-#: the heading weight chosen on the MuJoCo braking scenario, and the paper's output-disturbance
-#: observer. observer="input" measures better on the braking scenarios (docs/controllers.md) but
-#: is not the default yet: with it wh = 0 is no longer two lqmpc laws, which experiments/beyond.py
-#: and tests/test_sweep_mimo.py rely on (see the docs).
+#: Defaults: the paper's LQ-MPC tuning per wheel (R = 0.045, n_c = 1, n_a = 18), 12 V, the heading
+#: weight chosen on the MuJoCo braking scenario, and the input-disturbance observer, which holds the
+#: heading under a one-wheel braking torque better than every decoupled law (docs/controllers.md);
+#: observer="output" is the paper's (Rossiter's) estimate, with which wh = 0 is exactly two lqmpc laws.
 LQMPC_MIMO_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "wh": 4.0, "constrained": False, "umax": 12.0,
-                       "solver": "daqp", "observer": "output"}
+                       "solver": "daqp", "observer": "input"}
 
 
 def heading_weight_matrix(wh: float) -> np.ndarray:
@@ -389,7 +388,7 @@ class LQMPCMIMO(Controller):
     mimo = True
 
     def __init__(self, model=None, r: float = 0.045, nc: int = 1, na: int = 18, wh: float = 4.0,
-                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp", observer: str = "output",
+                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp", observer: str = "input",
                  sigma_d: float = SIGMA_D, sigma_y: float = SIGMA_Y):
         if model is None:
             model = discretise()

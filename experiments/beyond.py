@@ -217,11 +217,11 @@ def one_wheel_disturbance(figdir: Path) -> dict:
     rows = {sc: {k: disturbance_metrics(tr, plant) for k, tr in rr.items()} for sc, rr in runs.items()}
     wh_default = float(controllers.build(*SPECS["lqmpc-mimo"]).params["wh"])
     wh_rows = {}
+    # The heading weight alone, with the paper's output-disturbance observer (so that w_h = 0 is
+    # exactly the decoupled LQ-MPC); the default coupled law also estimates an input disturbance.
     for wh in WH_SWEEP:
-        if wh == wh_default:
-            wh_rows[f"{wh:g}"] = rows["patch"]["lqmpc-mimo"]
-            continue
-        tr = disturbance_run("lqmpc-mimo", "patch", plant, loop=controllers.build("lqmpc-mimo", {"wh": wh}))
+        tr = disturbance_run("lqmpc-mimo", "patch", plant,
+                             loop=controllers.build("lqmpc-mimo", {"wh": wh, "observer": "output"}))
         wh_rows[f"{wh:g}"] = disturbance_metrics(tr, plant)
     # wh = 0 must be the decoupled LQ-MPC (the coupling is the only difference being measured).
     wh0_vs_siso = abs(wh_rows["0"]["max_heading_error_deg"] - rows["patch"]["lqmpc"]["max_heading_error_deg"])
@@ -294,7 +294,8 @@ def one_wheel_disturbance(figdir: Path) -> dict:
            f"{'slows' if gt_p['max_heading_error_deg'] > g_p['max_heading_error_deg'] else 'does not slow'} its "
            f"rejection of the patch: {gt_p['max_heading_error_deg']:.2f} deg and {gt_p['max_lateral_drift_mm']:.1f} mm "
            f"against {g_p['max_heading_error_deg']:.2f} deg and {g_p['max_lateral_drift_mm']:.1f} mm without it. ")
-        + f"Raising the coupled law's heading weight w_h from 0 to {WH_SWEEP[-1]:g} takes its peak heading error on "
+        + "With the paper's output-disturbance observer instead of the default input-disturbance one, "
+        f"raising the coupled law's heading weight w_h from 0 to {WH_SWEEP[-1]:g} takes its peak heading error on "
         f"the patch from {wh_rows['0']['max_heading_error_deg']:.2f} to "
         f"{wh_rows[f'{WH_SWEEP[-1]:g}']['max_heading_error_deg']:.2f} deg (smallest at w_h = {wh_best}; default "
         f"{wh_default:g}); w_h = 0 reproduces the decoupled LQMPC to {wh0_vs_siso:.1e} deg.")
@@ -680,7 +681,7 @@ def beyond_section(out_dir: Path, rrd: bool) -> tuple[list[str], dict]:
          "per motor), a T-filter against measurement noise, stiction (measured, not modelled) and trajectory "
          "tracking (future work). Each is tested here on the MuJoCo robot with the paper's three controllers "
          f"(paper tuning, one law per wheel), the GPC with a T-filter T = 1 - {TPOLE:g} z^-1, and one coupled "
-         "LQ-MPC for both wheels (`lqmpc-mimo`, default heading weight). Friction feedforward 0.66 V as everywhere.",
+         "LQ-MPC for both wheels (`lqmpc-mimo`, default heading weight and input-disturbance observer). Friction feedforward 0.66 V as everywhere.",
          ""]
 
     # a.
@@ -701,7 +702,8 @@ def beyond_section(out_dir: Path, rrd: bool) -> tuple[list[str], dict]:
                       _f(r_["max_distance_error_mm"], ".1f"), _f(r_["final_distance_error_mm"], "+.1f"),
                       _f(r_["electrical_energy_j"], ".2f")] for k, r_ in an["rows"][sc].items()])
         L += [""]
-    L += ["Coupled LQ-MPC, heading weight w_h on the friction patch (w_h = 0: two SISO laws):", ""]
+    L += ["Coupled LQ-MPC with the paper's output-disturbance observer, heading weight w_h on the friction "
+          "patch (w_h = 0: two SISO laws):", ""]
     L += _table(["w_h"] + list(an["wh_sweep_patch"]),
                 [["max heading error [deg]"] + [_f(v["max_heading_error_deg"], ".2f")
                                                for v in an["wh_sweep_patch"].values()],

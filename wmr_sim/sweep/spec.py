@@ -145,7 +145,7 @@ def _robot_params() -> dict[str, Param]:
 def parameters() -> dict[str, Param]:
     """Every parameter a spec may set, by dotted path."""
     import controllers
-    from controllers.registry import PARAM_KINDS
+    from controllers.registry import PARAM_CHOICES, PARAM_KINDS
     from controllers.qp import SOLVERS
     P = {}
 
@@ -160,6 +160,8 @@ def parameters() -> dict[str, Param]:
             d = dflt.get(k)
             if kind == "solver":
                 add(Param(f"{name}.{k}", "choice", d, choices=tuple(SOLVERS), group="tuning"))
+            elif kind == "choice":
+                add(Param(f"{name}.{k}", "choice", d, choices=tuple(PARAM_CHOICES[name][k]), group="tuning"))
             else:
                 nominal = float(d) if kind == "real" and isinstance(d, (int, float)) and not isinstance(d, bool) else None
                 add(Param(f"{name}.{k}", kind, d, group="tuning", nominal=nominal,
