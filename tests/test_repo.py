@@ -1,0 +1,29 @@
+"""The newcomer's path: README's Quick start has exactly two commands, and CI runs the second."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _quick_start_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text()
+    sec = text.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```sh\n(.*?)```", sec, re.S)
+    assert len(blocks) == 1
+    return [ln.strip() for ln in blocks[0].splitlines() if ln.strip()]
+
+
+def test_quick_start_is_two_commands_and_ci_runs_the_second():
+    cmds = _quick_start_commands()
+    assert len(cmds) == 2
+    assert "reproduce" in cmds[0] and "pytest" in cmds[1]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert cmds[1] in ci
+
+
+def test_generated_files_are_ignored():
+    ignore = (ROOT / ".gitignore").read_text().split()
+    for pattern in ("MUJOCO_LOG.TXT", "*.rrd", "out/", ".venv/", "__pycache__/"):
+        assert pattern in ignore
