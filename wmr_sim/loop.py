@@ -211,12 +211,13 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             plant.sample(out, k)
             if names:
                 plant.sample_bodies(out, k)
+            yl, yr = float(y[k, 0]), float(y[k, 1])      # Python floats: scalar laws run faster on them
             t0 = clock()
             if mimo:
-                ul, ur = cl.step2(y[k, 0], y[k, 1], rl[k:k + pl], rr[k:k + pr])
+                ul, ur = cl.step2(yl, yr, rl[k:k + pl], rr[k:k + pr])
             else:
-                ul = cl.step(y[k, 0], rl[k:k + pl])
-                ur = cr.step(y[k, 1], rr[k:k + pr])
+                ul = cl.step(yl, rl[k:k + pl])
+                ur = cr.step(yr, rr[k:k + pr])
             step_ns[k] = clock() - t0
             if not (isfinite(ul) and isfinite(ur)):
                 raise InputError(f"controller output at t = {k * control_period:.3f} s: expected finite "
