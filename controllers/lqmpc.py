@@ -249,6 +249,25 @@ def _design(A, B, C, r, nc, na):
             "Sc": Sc, "Sxc": Sxc, "Scr": Scr, "Lx": Lx, "Lr": Lr, "W": W}
 
 
+def set_lq_tuning(ctrl, r, nc, na, constrained, umax, solver) -> None:
+    """Check and set the tuning shared by :class:`LQMPC` and the coupled law (TuningError on bad input).
+
+    Sets ``r`` (R > 0), ``nc`` (>= 1), ``na`` (>= 0), ``constrained``, ``umax`` (> 0 V),
+    ``solver``, ``preview = na + 1`` and zeroes ``fallbacks`` and ``max_violation``.
+    """
+    ctrl.r = check_real("r", r, lo=0.0, lo_open=True)
+    ctrl.nc = check_int("nc", nc, lo=1)
+    ctrl.na = check_int("na", na, lo=0)
+    ctrl.constrained = check_bool("constrained", constrained)
+    ctrl.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
+    if solver not in SOLVERS:
+        raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
+    ctrl.solver = solver
+    ctrl.preview = ctrl.na + 1
+    ctrl.fallbacks = 0
+    ctrl.max_violation = 0.0
+
+
 class LQMPC(Controller):
     r"""Dual-mode LQ-MPC of the paper with n_a-sample reference preview (Eqs. 25-47).
 
@@ -301,20 +320,10 @@ class LQMPC(Controller):
                  constrained: bool = False, umax: float = 12.0, solver: str = "daqp"):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
-        self.r = check_real("r", r, lo=0.0, lo_open=True)
-        self.nc = check_int("nc", nc, lo=1)
-        self.na = check_int("na", na, lo=0)
-        self.constrained = check_bool("constrained", constrained)
-        self.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
-        if solver not in SOLVERS:
-            raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-        self.solver = solver
-        self.preview = self.na + 1
-        self.fallbacks = 0
-        self.max_violation = 0.0
+        set_lq_tuning(self, r, nc, na, constrained, umax, solver)
 
         A, B, C = (np.asarray(v, float) for v in (self.model.A, self.model.B, self.model.C))
-        self._A, self._B, self._C = A, B.reshape(-1), C.reshape(-1)
+        self._B, self._C = B.reshape(-1), C.reshape(-1)
         n = A.shape[0]
         self.n = n
         self.design = d = lqmpc_design(self.model, self.r, self.nc, self.na)
@@ -331,7 +340,6 @@ class LQMPC(Controller):
         for i in range(nr):                      # rho_i = r_{k+1+i} - r_inf, preview index 1+i
             Mr[i, n + 1 + 1 + i] = 1.0
             Mr[i, -1] -= 1.0
-        self._Mx, self._Mr = Mx, Mr
         Mc = d["Lx"] @ Mx + d["Lr"] @ Mr         # Eq. (45): c = Mc @ m
         self._mc0 = Mc[0].copy()
         KZ = d["KZ"]
@@ -340,7 +348,6 @@ class LQMPC(Controller):
         Mu_ss = np.zeros(nm)                     # u_ss = Kur (r_inf - d)
         Mu_ss[-1] = self.Kur
         Mu_ss[n] = -self.Kur
-        self._Mu_ss = Mu_ss
         # Eq. (46): u = u_ss + KZ Z with c = Mc m.
         self._g_unc = Mu_ss + KZfree @ Mfree + KZ[n:n + self.nc] @ Mc
         self._g_x = self._g_unc[:n].copy()

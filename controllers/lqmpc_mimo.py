@@ -57,10 +57,10 @@ import numpy as np
 from scipy.linalg import block_diag, solve_discrete_are, solve_discrete_lyapunov
 
 from .base import Controller
-from .errors import SolverError, TuningError, check_bool, check_int, check_real
-from .lqmpc import _lp_max, steady_state_map
+from .errors import SolverError, TuningError, check_real
+from .lqmpc import _lp_max, set_lq_tuning, steady_state_map
 from .models import DiscreteModel, discretise
-from .qp import SOLVERS, DenseQP
+from .qp import DenseQP
 
 __all__ = ["LQMPCMIMO", "LQMPC_MIMO_DEFAULTS", "OBSERVERS", "stacked_model", "heading_weight_matrix",
            "autonomous_model_mimo", "lqmpc_mimo_design", "mcas_mimo", "input_observer_gain",
@@ -396,25 +396,15 @@ class LQMPCMIMO(Controller):
         if len(models) != 2 or not all(isinstance(m, DiscreteModel) for m in models):
             raise TuningError(f"model: expected a DiscreteModel or a (left, right) pair, got {model!r}")
         self.models = models
-        self.r = check_real("r", r, lo=0.0, lo_open=True)
-        self.nc = check_int("nc", nc, lo=1)
-        self.na = check_int("na", na, lo=0)
+        set_lq_tuning(self, r, nc, na, constrained, umax, solver)
         self.wh = check_real("wh", wh, lo=0.0)
-        self.constrained = check_bool("constrained", constrained)
-        self.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
-        if solver not in SOLVERS:
-            raise TuningError(f"solver: expected one of {SOLVERS}, got {solver!r}")
-        self.solver = solver
         if observer not in OBSERVERS:
             raise TuningError(f"observer: expected one of {OBSERVERS}, got {observer!r}")
         self.observer = observer
-        self.preview = self.na + 1
-        self.fallbacks = 0
-        self.max_violation = 0.0
 
         A, B, C, Kxr, Kur, ts = stacked_model(models)
         self.ts = ts
-        self._A, self._B, self._C, self.Kxr, self.Kur = A, B, C, Kxr, Kur
+        self._B, self._C, self.Kxr, self.Kur = B, C, Kxr, Kur
         n, m = B.shape
         p = C.shape[0]
         self.n, self.m, self.p = n, m, p

@@ -4,6 +4,8 @@ Huynh, Verlinden, Vande Wouwer (2017), J. Intell. Robot. Syst.
 """
 from __future__ import annotations
 
+from controllers.models import K_PAPER, TAU_PAPER
+
 #: Table 4 (linear-model simulation in Matlab, 1 rad step): rise [s], settling [s],
 #: overshoot [%], maximum input [V], input benefit [%] (1 - max|u| / max|u_PID|).
 TABLE4 = {
@@ -18,8 +20,8 @@ TABLE4 = {
 #: Conclusion: "MPC allows a reduction of the energy consumption of up to 70 %".
 ENERGY_BENEFIT_CLAIM_PCT = 70.0
 
-#: Eq. (5): identified K [rad/s/V] and tau [s].
-K, TAU = 1.715, 0.09
+#: Eq. (5): identified K [rad/s/V] and tau [s]; their one home is controllers.models.
+K, TAU = K_PAPER, TAU_PAPER
 
 #: Table 3 PID tuning was made for an 80 degree phase margin (section 4, Fig. 8).
 PID_PHASE_MARGIN_DEG = 80.0

@@ -122,7 +122,7 @@ def _table4_section(lin: dict, mj: dict, half: dict) -> tuple[list[str], dict]:
         }
         checks[name] = c
         L.append(f"| {CONTROLLER_LABELS[name]} | " + " | ".join(_check(v) for v in c.values()) + " |")
-    lin_pid_err = lin["rows"]["pid"]["final_error_rad"] / (0.082e-3 / 0.05)
+    lin_pid_err = lin["rows"]["pid"]["final_error_rad"] / mj["count_rad"]
     if not checks["pid"]["final_error"]:
         L += ["", f"The PID misses the 2-count final error: {mj['rows']['pid']['final_error_counts']:.1f} counts "
               f"at t = 4 s. The linear plant, with no friction and no quantisation, is {lin_pid_err:.1f} counts "

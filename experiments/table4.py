@@ -31,13 +31,6 @@ CONTROLLERS = ("pid", "gpc", "lqmpc")
 STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
 
 
-def make_plant(plant: str, timestep: float | None = None):
-    """A fresh plant by name ("linear" or "mujoco")."""
-    if plant == "linear":
-        return LinearPlant()
-    return MujocoPlant(timestep=timestep)
-
-
 def step_trace(controller: str, plant, params: dict | None = None, amplitude: float = 1.0,
                t0: float = 1.0, duration: float = 4.0, **run_kw) -> Trace:
     """Closed-loop step response of ``controller`` (paper tuning unless ``params``) on ``plant``."""
@@ -79,8 +72,7 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         row["right_wheel"] = step_metrics(tr.t, tr.ref[:, 1], tr.y[:, 1], tr.u[:, 1], t0)
         row["fallbacks"] = int(tr.fallbacks.sum())
         if mj is not None:
-            y_per_count = mj._y_per_count
-            row["final_error_counts"] = float(abs(tr.ref[-1, 0] - tr.y[-1, 0]) / y_per_count)
+            row["final_error_counts"] = float(abs(tr.ref[-1, 0] - tr.y[-1, 0]) / mj.count_rad)
             row["max_terminal_voltage_v"] = float(np.max(np.abs(tr.voltage[:, 0])))
             row["electrical_energy_j"] = float(tr.energy[-1, 0])
             row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
@@ -98,6 +90,7 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
     out = {
         "plant": plant,
         "timestep_s": (mj.timestep if mj is not None else lin.timestep),
+        "count_rad": (mj.count_rad if mj is not None else None),
         "setpoint": {"kind": "step", "amplitude_rad": STEP["amplitude"], "t0_s": t0,
                      "duration_s": STEP["duration"], "ts_s": 0.01},
         "conventions": {"rise": "10-90 % of the step, interpolated crossings",

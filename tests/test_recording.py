@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from wmr_sim.recording import record_trace, replay_command, rerun_binary
+from conftest import PropController
 
 ROOT = Path(__file__).resolve().parents[1]
 BODIES = ("frame", "left_motor", "right_motor", "left_wheel", "right_wheel", "left_odometer", "right_odometer",
@@ -56,16 +57,6 @@ def _column(chunks, name):
     return vals
 
 
-class _Prop:
-    preview, fallbacks, ts = 1, 0, 0.01
-
-    def reset(self, y0=0.0, u0=0.0):
-        pass
-
-    def step(self, y, r):
-        return float(np.clip(8.0 * (r[0] - y), -12, 12))
-
-
 @pytest.fixture(scope="module")
 def mujoco_run():
     from wmr_sim.loop import run_closed_loop
@@ -74,7 +65,7 @@ def mujoco_run():
     plant = MujocoPlant()
     r = step(1.0, 0.2, 1.0)
     ref = np.column_stack([r, -r])                  # turn in place: the frame yaws, the path is short
-    return plant, run_closed_loop(plant, [_Prop(), _Prop()], ref, record_bodies=True)
+    return plant, run_closed_loop(plant, [PropController(), PropController()], ref, record_bodies=True)
 
 
 def test_recording_holds_the_robot_poses_and_signals(tmp_path, mujoco_run):
@@ -134,7 +125,7 @@ def test_linear_plant_recording_has_plots_and_no_robot(tmp_path):
     from wmr_sim.loop import run_closed_loop
     from wmr_sim.plants import LinearPlant
     from wmr_sim.setpoints import step
-    tr = run_closed_loop(LinearPlant(), [_Prop(), _Prop()], step(1.0, 0.1, 0.5))
+    tr = run_closed_loop(LinearPlant(), [PropController(), PropController()], step(1.0, 0.1, 0.5))
     by = _chunks(record_trace(tmp_path / "lin.rrd", tr, None, name="lin"))
     assert not [e for e in by if e.startswith("/world/robot")]
     assert len(_column(by["/plots/right/angle/odometer"], "Scalars:scalars")) == len(tr.t) == 51

@@ -13,16 +13,7 @@ import pytest
 
 from wmr_sim.store import (ResultStore, StoreError, atomic_path, atomic_write_bytes, read_trace,
                            trace_to_npz_bytes, write_csv)
-
-
-class _Prop:
-    preview, fallbacks, ts = 1, 0, 0.01
-
-    def reset(self, y0=0.0, u0=0.0):
-        pass
-
-    def step(self, y, r):
-        return float(np.clip(8.0 * (r[0] - y), -12, 12))
+from conftest import PropController
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +21,7 @@ def linear_trace():
     from wmr_sim.loop import run_closed_loop
     from wmr_sim.plants import LinearPlant
     from wmr_sim.setpoints import step
-    return run_closed_loop(LinearPlant(), [_Prop(), _Prop()], step(1.0, 0.1, 0.5))
+    return run_closed_loop(LinearPlant(), [PropController(), PropController()], step(1.0, 0.1, 0.5))
 
 
 def _leftovers(folder):

@@ -85,7 +85,7 @@ def cmd_run(a) -> int:
         for j, side in enumerate(("left", "right")):
             metrics[side]["electrical_energy_j"] = float(tr.energy[-1, j])
             metrics[side]["final_error_counts"] = float(abs(tr.ref[-1, j] - tr.y[-1, j])
-                                                        / (plant._y_per_count))
+                                                        / plant.count_rad)
     out = {
         "controller": a.controller, "plant": a.plant, "params": first.params,
         "setpoint": {"kind": a.setpoint, "amplitude_rad": a.amplitude, "slope_rad_s": a.slope,

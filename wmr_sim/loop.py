@@ -28,11 +28,10 @@ from .plants import Plant, Sample
 
 __all__ = ["Trace", "run_closed_loop", "control_substeps"]
 
-#: Speed [rad/s] below which the wheel counts as at rest for the feedforward's sign: one
-#: odometer count (1.64 mrad of wheel) per 10 ms sample, the slowest motion whose direction
-#: the odometers can show at 100 Hz. Below it the sign follows the controller's voltage
-#: (paper section 3.2: the robot moves as soon as a voltage is applied from rest).
-REST_SPEED = 0.164
+#: The wheel counts as at rest for the feedforward's sign below one odometer count per
+#: control period (plant.count_rad / Ts: 0.164 rad/s at 1.64 mrad and 100 Hz), the slowest
+#: motion whose direction the odometers can show. Below it the sign follows the controller's
+#: voltage (paper section 3.2: the robot moves as soon as a voltage is applied from rest).
 #: Below this controller voltage [V], at rest, the feedforward is ramped linearly
 #: (ff * u / FF_RAMP_V) instead of switching sign: a pure sign(u) chatters +-0.66 V
 #: every sample when the output sits one count from the set point.
@@ -96,11 +95,11 @@ class Trace:
         return cols
 
 
-def _feedforward(ff: float, w: float, u: float) -> float:
+def _feedforward(ff: float, w: float, u: float, rest_speed: float) -> float:
     """Signed friction feedforward [V]: by the direction of rotation, or at rest by the controller's voltage."""
-    if w > REST_SPEED:
+    if w > rest_speed:
         return ff
-    if w < -REST_SPEED:
+    if w < -rest_speed:
         return -ff
     if u >= FF_RAMP_V:
         return ff
@@ -176,6 +175,7 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     if not (math.isfinite(ff) and ff >= 0):
         raise ConfigError(f"friction_ff: expected a finite voltage >= 0 V, got {friction_ff!r}")
     umax = float(plant.u_max)
+    rest_speed = plant.count_rad / control_period
 
     n = ref.shape[0]
     npre = max(int(c.preview) for c in controllers)
@@ -227,8 +227,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             vl, vr = ul, ur
             if ff:
                 wl, wr = omega[k, 0], omega[k, 1]
-                vl += _feedforward(ff, wl, ul)
-                vr += _feedforward(ff, wr, ur)
+                vl += _feedforward(ff, wl, ul, rest_speed)
+                vr += _feedforward(ff, wr, ur, rest_speed)
             vl = umax if vl > umax else (-umax if vl < -umax else vl)
             vr = umax if vr > umax else (-umax if vr < -umax else vr)
             volt[k, 0] = vl

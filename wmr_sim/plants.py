@@ -65,12 +65,16 @@ class Plant(ABC):
         Friction feedforward [V] the runner adds by default (0.66 V on MuJoCo, 0 on the linear model).
     u_max : float
         Voltage limit [V].
+    count_rad : float
+        Wheel angle of one odometer count [rad]; 0 when the output is not quantised.
     """
 
     timestep: float
     default_friction_ff: float = 0.0
     u_max: float = 12.0
     name: str = "plant"
+    #: Wheel angle of one odometer count [rad] (0: the output is not quantised).
+    count_rad: float = 0.0
 
     @abstractmethod
     def reset(self) -> None:
@@ -130,8 +134,11 @@ class LinearPlant(Plant):
         self.K, self.tau, self.timestep = float(K), float(tau), float(timestep)
         self.u_max = params.motor.u_max
         self.quantise = quantise
-        # Wheel-angle resolution of the odometers, for the optional quantisation.
-        self._q = params.odometer.rad_per_count * params.odometer.radius / 0.05
+        if quantise:
+            # Wheel-angle resolution of the odometers; the wheel radius comes from the MJCF (its one home).
+            from .model import load_model
+            wheel_radius = load_model()[1].wheel_radius
+            self.count_rad = params.odometer.rad_per_count * params.odometer.radius / wheel_radius
         A = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
         B = np.array([[0.0], [K / tau]])
         M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * timestep)   # exact ZOH
@@ -164,9 +171,9 @@ class LinearPlant(Plant):
             out.theta[k, j] = q
             out.omega[k, j] = w
             if self.quantise:
-                c = math.floor(q / self._q + 0.5)
+                c = math.floor(q / self.count_rad + 0.5)
                 out.counts[k, j] = c
-                out.y[k, j] = c * self._q
+                out.y[k, j] = c * self.count_rad
             else:
                 out.y[k, j] = q
         out.current[k] = math.nan
@@ -240,7 +247,7 @@ class MujocoPlant(Plant):
         odo = params.odometer
         self._rad_per_count = odo.rad_per_count
         # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model.
-        self._y_per_count = odo.rad_per_count * odo.radius / ix.wheel_radius
+        self.count_rad = odo.rad_per_count * odo.radius / ix.wheel_radius
         self._noise = float(odo.noise_std_counts)
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self._wq = [int(a) for a in ix.wheel_qpos]
@@ -330,7 +337,7 @@ class MujocoPlant(Plant):
                 a += self._rng.normal(0.0, noise)
             c = math.floor(a + 0.5)
             out.counts[k, j] = c
-            out.y[k, j] = c * self._y_per_count
+            out.y[k, j] = c * self.count_rad
             out.theta[k, j] = qpos[self._wq[j]] - self._wheel0[j]
             w = qvel[self._wd[j]]
             out.omega[k, j] = w
