@@ -506,37 +506,59 @@ def _now() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
+@contextlib.contextmanager
+def _deferred_sigint(pending: list):
+    """First Ctrl-C only sets ``pending`` (acted on between batches, never in the middle of storing a
+    batch, where a run's trace could land without its row); a second one raises KeyboardInterrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_sigint(signum, frame):
+        pending.append(signum)
+        if len(pending) > 1:
+            raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _drive(ex, batches, spec: Spec, store: ResultStore, res: SweepResult, show_progress, progress_file,
            initial: int, total: int) -> None:
     """Submit the batches (two per worker in flight), store the results as they come, handle Ctrl-C."""
     queue = deque(batches)
     inflight: dict = {}
     window = 2 * max(ex.workers, 1)
+    pending: list = []
     with progress(total, f"sweep {spec.name}", file=progress_file, enabled=show_progress,
-                  initial=initial) as bar:
+                  initial=initial) as bar, _deferred_sigint(pending):
         while queue or inflight:
             try:
+                if pending and not res.interrupted:
+                    res.interrupted = True
+                    queue.clear()
+                    for f in [f for f in inflight if f.cancel()]:     # not started yet: drop, run nothing more
+                        del inflight[f]
+                    bar.write(f"interrupted: finishing the {len(inflight)} running batch(es) and keeping every "
+                              f"finished run (Ctrl-C again to stop at once)")
                 while queue and len(inflight) < window and not res.interrupted:
                     b = queue.popleft()
                     inflight[ex.submit(run_batch, b, spec.traces, spec.compress)] = b
                 if not inflight:
                     break
-                finished, _ = cf.wait(list(inflight), timeout=1.0, return_when=cf.FIRST_COMPLETED)
+                finished, _ = cf.wait(list(inflight), timeout=0.2, return_when=cf.FIRST_COMPLETED)
                 for f in finished:
                     b = inflight.pop(f)
                     _collect(f, b, store, res, bar)
                 store.maybe_flush()
-            except KeyboardInterrupt:
-                if res.interrupted:          # second Ctrl-C: stop now
-                    for f in inflight:
-                        f.cancel()
-                    raise
+            except KeyboardInterrupt:        # second Ctrl-C (or one outside the main thread): stop now
                 res.interrupted = True
-                queue.clear()
-                for f in [f for f in inflight if f.cancel()]:     # not started yet: drop, run nothing more
-                    del inflight[f]
-                bar.write(f"interrupted: finishing the {len(inflight)} running batch(es) and keeping every "
-                          f"finished run (Ctrl-C again to stop at once)")
+                for f in inflight:
+                    f.cancel()
+                raise
 
 
 def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
