@@ -270,10 +270,16 @@ class GPC(Controller):
         A given T(z^-1) = [1, t1, t2, ...] (stable) instead of tpole/tord (Python API only).
     """
 
-    def __init__(self, model: DiscreteModel | None = None, ny: int = 28, nu: int = 1, na: int = 18,
-                 lam: float = 1.0, constrained: bool = False, umax: float = 12.0,
-                 dumax: float | None = None, solver: str = "daqp", tpole: float = 0.0, tord: int = 1,
-                 tpoly=None):
+    #: The paper's tuning (section 5.2), the one home of GPC's defaults.
+    DEFAULTS = GPC_DEFAULTS
+    PARAM_KINDS = {"ny": "int", "nu": "int", "na": "int", "lam": "real", "umax": "real", "constrained": "bool",
+                   "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int"}
+
+    def __init__(self, model: DiscreteModel | None = None, ny: int = GPC_DEFAULTS["ny"],
+                 nu: int = GPC_DEFAULTS["nu"], na: int = GPC_DEFAULTS["na"], lam: float = GPC_DEFAULTS["lam"],
+                 constrained: bool = GPC_DEFAULTS["constrained"], umax: float = GPC_DEFAULTS["umax"],
+                 dumax: float | None = GPC_DEFAULTS["dumax"], solver: str = GPC_DEFAULTS["solver"],
+                 tpole: float = GPC_DEFAULTS["tpole"], tord: int = GPC_DEFAULTS["tord"], tpoly=None):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
         self.ny = check_int("ny", ny, lo=1)

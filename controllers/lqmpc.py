@@ -316,8 +316,14 @@ class LQMPC(Controller):
         QP back-end.
     """
 
-    def __init__(self, model: DiscreteModel | None = None, r: float = 0.045, nc: int = 1, na: int = 18,
-                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp"):
+    #: The paper's tuning (section 6.2), the one home of LQ-MPC's defaults.
+    DEFAULTS = LQMPC_DEFAULTS
+    PARAM_KINDS = {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver"}
+
+    def __init__(self, model: DiscreteModel | None = None, r: float = LQMPC_DEFAULTS["r"],
+                 nc: int = LQMPC_DEFAULTS["nc"], na: int = LQMPC_DEFAULTS["na"],
+                 constrained: bool = LQMPC_DEFAULTS["constrained"], umax: float = LQMPC_DEFAULTS["umax"],
+                 solver: str = LQMPC_DEFAULTS["solver"]):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
         set_lq_tuning(self, r, nc, na, constrained, umax, solver)

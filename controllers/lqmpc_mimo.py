@@ -386,9 +386,16 @@ class LQMPCMIMO(Controller):
     """
 
     mimo = True
+    #: Defaults: the paper's LQ-MPC tuning plus the heading weight and observer (beyond the paper).
+    DEFAULTS = LQMPC_MIMO_DEFAULTS
+    PARAM_KINDS = {"r": "real", "nc": "int", "na": "int", "wh": "real", "umax": "real", "constrained": "bool",
+                   "solver": "solver", "observer": "choice"}
+    PARAM_CHOICES = {"observer": OBSERVERS}
 
-    def __init__(self, model=None, r: float = 0.045, nc: int = 1, na: int = 18, wh: float = 4.0,
-                 constrained: bool = False, umax: float = 12.0, solver: str = "daqp", observer: str = "input",
+    def __init__(self, model=None, r: float = LQMPC_MIMO_DEFAULTS["r"], nc: int = LQMPC_MIMO_DEFAULTS["nc"],
+                 na: int = LQMPC_MIMO_DEFAULTS["na"], wh: float = LQMPC_MIMO_DEFAULTS["wh"],
+                 constrained: bool = LQMPC_MIMO_DEFAULTS["constrained"], umax: float = LQMPC_MIMO_DEFAULTS["umax"],
+                 solver: str = LQMPC_MIMO_DEFAULTS["solver"], observer: str = LQMPC_MIMO_DEFAULTS["observer"],
                  sigma_d: float = SIGMA_D, sigma_y: float = SIGMA_Y):
         if model is None:
             model = discretise()

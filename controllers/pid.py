@@ -64,9 +64,15 @@ class PID(Controller):
         Anti-windup tracking on (default, as in the paper) or off.
     """
 
+    #: Table 3's tuning and the 12 V supply, the one home of the PID's defaults.
+    DEFAULTS = PID_DEFAULTS
+    PARAM_KINDS = {"kp": "real", "tau_i": "real", "tau_d": "real", "n": "real", "umax": "real",
+                   "constrained": "bool"}
+
     def __init__(self, model: DiscreteModel | None = None, kp: float = PID_DEFAULTS["kp"],
                  tau_i: float = PID_DEFAULTS["tau_i"], tau_d: float = PID_DEFAULTS["tau_d"],
-                 n: float = PID_DEFAULTS["n"], umax: float = 12.0, constrained: bool = True):
+                 n: float = PID_DEFAULTS["n"], umax: float = PID_DEFAULTS["umax"],
+                 constrained: bool = PID_DEFAULTS["constrained"]):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
         self.kp = check_real("kp", kp, lo=0.0, lo_open=True, unit="V/rad")

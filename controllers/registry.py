@@ -1,6 +1,7 @@
-"""Build a controller by name from a tuning dict (values typed or as CLI strings).
+"""Controllers by name: the paper's built-in laws, installed plug-ins and ``module:Class`` references.
 
-Names and parameters (the paper's names; defaults are the paper's):
+Built-in names and parameters (the paper's names; defaults are the paper's,
+held once in each class's ``DEFAULTS``):
 
 ========  ==========================================================================
 name      parameters
@@ -15,66 +16,179 @@ mimo      constrained, solver, observer ("output": independent model, Eqs. 30-31
 gpc       + tpole (T-filter pole in [0, 1); 0 = no filter), tord (T-filter order)
 ========  ==========================================================================
 
+Outside controllers (the contract of ``docs/controllers.md``)
+-------------------------------------------------------------
+A name that is not built in is looked up, in this order, in the entry-point
+group :data:`ENTRY_POINT_GROUP` (``wmr_sim.controllers``: ``NAME = "module:Class"``
+in an installed package's metadata) and as a ``module:Class`` reference
+importable from ``sys.path``. The class is called as ``Class(model=DiscreteModel,
+**params)``; the instance has ``preview`` (int >= 1), optionally ``ts``,
+``reset(y0=0.0, u0=0.0)`` and ``step(y, r_preview) -> float``; a coupled law
+has ``mimo = True`` and ``step2(y_left, y_right, r_left, r_right) -> (u_left,
+u_right)``. Optional class attributes: ``DEFAULTS`` (dict), ``PARAM_KINDS``
+(name -> "int", "real", "bool", "str", "real_or_none", "choice") and
+``PARAM_CHOICES`` (name -> allowed values of a "choice"). Without
+``PARAM_KINDS`` a string value (from ``--param``) is read as an int, else a
+float, else ``true``/``false``, else kept as the string; parameter names are
+then checked against the constructor's signature (any name if it takes
+``**kwargs``). Every failure (import, missing class, constructor exception,
+broken instance) raises :class:`ControllerError` naming the controller.
+
 ``build`` returns one controller; for a coupled (MIMO) law (``is_mimo(name)``)
 that one object drives both wheels, otherwise each wheel needs its own:
 ``build_loop(name, params)`` returns what :func:`wmr_sim.loop.run_closed_loop`
 takes in either case (one coupled law, or a list of two).
 
-Every controller saturates its output to +-umax. ``constrained`` means the
-law itself accounts for the bound: PID anti-windup tracking (Eq. 7), GPC QP
+Every built-in controller saturates its output to +-umax. ``constrained`` means
+the law itself accounts for the bound: PID anti-windup tracking (Eq. 7), GPC QP
 (Eqs. 22-24), LQ-MPC QP on the MCAS (Eq. 47). For LQ-MPC, ``constrained =
 false`` is the paper's "saturation only" mode (section 6.3).
 """
 from __future__ import annotations
 
+import importlib
+import inspect
 import math
+from functools import lru_cache
 
 from .base import Controller
-from .errors import TuningError, check_bool, check_int
-from .gpc import GPC, GPC_DEFAULTS
-from .lqmpc import LQMPC, LQMPC_DEFAULTS
-from .lqmpc_mimo import LQMPC_MIMO_DEFAULTS, OBSERVERS, LQMPCMIMO
-from .models import DiscreteModel
-from .pid import PID, PID_DEFAULTS
+from .errors import ControllerError, TuningError, check_bool, check_int
+from .gpc import GPC
+from .lqmpc import LQMPC
+from .lqmpc_mimo import LQMPCMIMO
+from .models import DiscreteModel, discretise
+from .pid import PID
 from .qp import SOLVERS
 
-__all__ = ["build", "build_loop", "is_mimo", "parse_params", "parse_value", "CONTROLLERS", "PARAM_KINDS",
-           "PARAM_CHOICES", "defaults"]
+__all__ = ["build", "build_loop", "is_mimo", "parse_params", "parse_value", "CONTROLLERS", "CONTROLLER_NAMES",
+           "PARAM_KINDS", "PARAM_CHOICES", "ENTRY_POINT_GROUP", "defaults", "resolve", "param_kinds",
+           "param_choices", "is_builtin", "infer_value"]
 
+#: The built-in laws: the one home of the controller names.
 CONTROLLERS = {"pid": PID, "gpc": GPC, "lqmpc": LQMPC, "lqmpc-mimo": LQMPCMIMO}
+CONTROLLER_NAMES = tuple(CONTROLLERS)
+#: Entry-point group of installed outside controllers (``NAME = "module:Class"``).
+ENTRY_POINT_GROUP = "wmr_sim.controllers"
+#: Kinds a ``PARAM_KINDS`` declaration may use (plus "solver" for the built-in QP laws).
+KINDS = ("int", "real", "bool", "str", "real_or_none", "choice", "solver")
 
-#: Kind of each parameter: "int", "real", "bool", "real_or_none", "solver" (a QP back-end, one of
-#: controllers.qp.SOLVERS), "choice" (one of PARAM_CHOICES[name][param]).
-PARAM_KINDS = {
-    "pid": {"kp": "real", "tau_i": "real", "tau_d": "real", "n": "real", "umax": "real", "constrained": "bool"},
-    "gpc": {"ny": "int", "nu": "int", "na": "int", "lam": "real", "umax": "real", "constrained": "bool",
-            "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int"},
-    "lqmpc": {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver"},
-    "lqmpc-mimo": {"r": "real", "nc": "int", "na": "int", "wh": "real", "umax": "real", "constrained": "bool",
-                   "solver": "solver", "observer": "choice"},
-}
+#: Kind of each built-in parameter, from the classes (``Class.PARAM_KINDS``).
+PARAM_KINDS = {name: dict(cls.PARAM_KINDS) for name, cls in CONTROLLERS.items()}
+#: Allowed values of each "choice" parameter of the built-in laws.
+PARAM_CHOICES = {name: dict(cls.PARAM_CHOICES) for name, cls in CONTROLLERS.items()
+                 if getattr(cls, "PARAM_CHOICES", None)}
 
-#: Allowed values of each "choice" parameter.
-PARAM_CHOICES = {"lqmpc-mimo": {"observer": OBSERVERS}}
 
-_DEFAULTS = {"pid": PID_DEFAULTS, "gpc": GPC_DEFAULTS, "lqmpc": LQMPC_DEFAULTS, "lqmpc-mimo": LQMPC_MIMO_DEFAULTS}
+def is_builtin(name) -> bool:
+    return isinstance(name, str) and name in CONTROLLERS
+
+
+@lru_cache(maxsize=1)
+def _entry_points() -> dict:
+    from importlib.metadata import entry_points
+    try:
+        return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    except Exception:       # broken metadata of some installed package: no plug-ins, not a crash
+        return {}
+
+
+@lru_cache(maxsize=64)
+def resolve(name: str) -> type:
+    """The class of controller ``name``: built in, an installed entry point, or ``module:Class``."""
+    if not isinstance(name, str) or not name.strip():
+        raise TuningError(f"controller: expected a name {list(CONTROLLER_NAMES)} or 'module:Class', got {name!r}")
+    if name in CONTROLLERS:
+        return CONTROLLERS[name]
+    eps = _entry_points()
+    if name in eps:
+        try:
+            cls = eps[name].load()
+        except Exception as exc:
+            raise ControllerError(f"controller {name!r} (entry point {eps[name].value!r}): cannot be loaded: "
+                                  f"{type(exc).__name__}: {exc}") from None
+        return _check_class(name, cls)
+    if ":" not in name:
+        installed = f", installed {sorted(eps)}" if eps else ""
+        raise TuningError(f"controller: expected one of {list(CONTROLLER_NAMES)}{installed} or 'module:Class' "
+                          f"(an outside controller), got {name!r}")
+    mod_name, _, attr = name.partition(":")
+    if not mod_name or not attr:
+        raise TuningError(f"controller {name!r}: expected 'module:Class', e.g. 'mypkg.laws:LQI'")
+    try:
+        mod = importlib.import_module(mod_name)
+    except Exception as exc:
+        raise ControllerError(f"controller {name!r}: cannot import module {mod_name!r}: "
+                              f"{type(exc).__name__}: {exc} (is it on sys.path / PYTHONPATH?)") from None
+    obj = mod
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ControllerError(f"controller {name!r}: module {mod_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return _check_class(name, obj)
+
+
+def _check_class(name: str, cls) -> type:
+    if not callable(cls):
+        raise ControllerError(f"controller {name!r}: expected a class, got {type(cls).__name__}")
+    kinds = getattr(cls, "PARAM_KINDS", None)
+    if kinds is not None:
+        if not isinstance(kinds, dict) or any(k not in KINDS for k in kinds.values()):
+            raise ControllerError(f"controller {name!r}: PARAM_KINDS: expected a dict of name -> one of "
+                                  f"{list(KINDS)}, got {kinds!r}")
+    dflt = getattr(cls, "DEFAULTS", None)
+    if dflt is not None and not isinstance(dflt, dict):
+        raise ControllerError(f"controller {name!r}: DEFAULTS: expected a dict, got {type(dflt).__name__}")
+    return cls
+
+
+def param_kinds(name: str) -> dict | None:
+    """Declared kind of each parameter of ``name`` (None: undeclared, values are inferred)."""
+    k = getattr(resolve(name), "PARAM_KINDS", None)
+    return None if k is None else dict(k)
+
+
+def param_choices(name: str) -> dict:
+    return dict(getattr(resolve(name), "PARAM_CHOICES", None) or {})
 
 
 def is_mimo(name: str) -> bool:
     """Whether controller ``name`` is one coupled law for both wheels (build one, not two)."""
-    _check_name(name)
-    return bool(getattr(CONTROLLERS[name], "mimo", False))
+    return bool(getattr(resolve(name), "mimo", False))
 
 
 def defaults(name: str) -> dict:
-    """The paper's default tuning of controller ``name``."""
-    _check_name(name)
-    return dict(_DEFAULTS[name])
+    """The default tuning of controller ``name`` (the paper's, for the built-in laws)."""
+    return dict(getattr(resolve(name), "DEFAULTS", None) or {})
 
 
-def _check_name(name) -> None:
-    if name not in CONTROLLERS:
-        raise TuningError(f"name: expected one of {sorted(CONTROLLERS)}, got {name!r}")
+def _accepted_names(cls) -> set | None:
+    """Keyword names the constructor takes (None: any, it has ``**kwargs`` or no signature)."""
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values()):
+        return None
+    return {p.name for p in sig.parameters.values()
+            if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)} - {"model", "self"}
+
+
+def infer_value(value):
+    """An undeclared value given as text: int, else float, else true/false, else the string itself."""
+    if not isinstance(value, str):
+        return value
+    s = value.strip()
+    try:
+        return int(s)
+    except ValueError:
+        pass
+    try:
+        return float(s)
+    except ValueError:
+        pass
+    if s.lower() in ("true", "false"):
+        return s.lower() == "true"
+    return s
 
 
 def parse_value(param: str, value, kind: str, choices=None):
@@ -90,6 +204,10 @@ def parse_value(param: str, value, kind: str, choices=None):
         if s not in allowed:
             raise TuningError(f"{param}: expected one of {allowed}, got {value!r}")
         return s
+    if kind == "str":
+        if not isinstance(value, str):
+            raise TuningError(f"{param}: expected a string, got {value!r} ({type(value).__name__})")
+        return value
     if not isinstance(value, str):
         return value
     s = value.strip()
@@ -125,18 +243,26 @@ def parse_params(name: str, params: dict | None) -> dict:
     Unknown parameter names raise :class:`TuningError` listing the allowed ones.
     Values are converted, not yet range-checked (the controller does that).
     """
-    _check_name(name)
-    kinds = PARAM_KINDS[name]
+    cls = resolve(name)
+    kinds = param_kinds(name)
     out = {}
+    if kinds is None:
+        names = _accepted_names(cls)
+        for k, v in (params or {}).items():
+            if names is not None and k not in names:
+                raise TuningError(f"{name}: unknown parameter {k!r}; expected one of {sorted(names)}")
+            out[k] = infer_value(v)
+        return out
+    choices = param_choices(name)
     for k, v in (params or {}).items():
         if k not in kinds:
             raise TuningError(f"{name}: unknown parameter {k!r}; expected one of {sorted(kinds)}")
-        out[k] = parse_value(k, v, kinds[k], PARAM_CHOICES.get(name, {}).get(k))
+        out[k] = parse_value(k, v, kinds[k], choices.get(k))
     return out
 
 
 def build(name: str, params: dict | None = None, model: DiscreteModel | None = None) -> Controller:
-    """Build controller ``name`` in {"pid", "gpc", "lqmpc", "lqmpc-mimo"} with tuning ``params``.
+    """Build controller ``name`` (built in, entry point or ``module:Class``) with tuning ``params``.
 
     For "lqmpc-mimo" the result is ONE coupled law for both wheels (``mimo = True``,
     ``step2``); see :func:`is_mimo` and :func:`build_loop`.
@@ -147,7 +273,7 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
         Controller name.
     params : dict, optional
         Tuning by the paper's names (see the module docstring); missing ones
-        take the paper's defaults; string values are parsed (CLI).
+        take the class's ``DEFAULTS``; string values are parsed (CLI).
     model : DiscreteModel, optional
         Design model (default: Eq. 5 discretised at Ts = 0.01 s).
 
@@ -160,13 +286,37 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
     ------
     TuningError
         Unknown name or parameter, value out of range, non-finite or wrongly typed.
+    ControllerError
+        An outside controller that cannot be imported, built or does not meet the contract.
     """
-    typed = parse_params(name, params)
-    kw = {k: v for k, v in _DEFAULTS[name].items()}
-    kw.update(typed)
-    if kw.get("constrained") is not None:
-        kw["constrained"] = check_bool("constrained", kw["constrained"])
-    return CONTROLLERS[name](model=model, **kw)
+    cls = resolve(name)
+    kw = defaults(name)
+    kw.update(parse_params(name, params))
+    if name in CONTROLLERS:
+        if kw.get("constrained") is not None:
+            kw["constrained"] = check_bool("constrained", kw["constrained"])
+        return cls(model=model, **kw)
+    design = model if model is not None else discretise()
+    try:
+        c = cls(model=design, **kw)
+    except ControllerError:
+        raise
+    except Exception as exc:
+        raise ControllerError(f"controller {name!r}: the constructor raised {type(exc).__name__}: {exc}") from None
+    _check_instance(name, c)
+    return c
+
+
+def _check_instance(name: str, c) -> None:
+    pv = getattr(c, "preview", None)
+    if isinstance(pv, bool) or not isinstance(pv, int) or pv < 1:
+        raise ControllerError(f"controller {name!r}: preview: expected an int >= 1 (reference samples asked "
+                              f"for, n_a + 1), got {pv!r}")
+    need = ("reset", "step2") if getattr(c, "mimo", False) else ("reset", "step")
+    missing = [m for m in need if not callable(getattr(c, m, None))]
+    if missing:
+        raise ControllerError(f"controller {name!r}: missing method(s) {missing} of the contract "
+                              f"(docs/controllers.md)")
 
 
 def build_loop(name: str, params: dict | None = None, model: DiscreteModel | None = None):

@@ -65,7 +65,9 @@ from wmr_sim.loop import Trace, run_closed_loop  # noqa: E402
 from wmr_sim.params import DEFAULT, FrictionParams, OdometerParams  # noqa: E402
 from wmr_sim.plants import MujocoPlant  # noqa: E402
 
-from .figures import _clean, _save, _style  # noqa: E402
+from wmr_sim.store import jsonable  # noqa: E402
+
+from .figures import _save, _style  # noqa: E402
 
 __all__ = ["KEYS", "LABELS", "SPECS", "TPOLE", "build", "one_wheel_disturbance", "noise_tfilter", "stiction",
            "path_tracking", "disturbance_run", "noise_run", "step_run", "path_run", "beyond_section", "SECTIONS"]
@@ -156,7 +158,7 @@ def _f(v, fmt: str) -> str:
 
 
 def _result(fid, figdir, fname, title, numbers, comment, **extra) -> dict:
-    out = {"id": fid, "title": title, "file": f"{Path(figdir).name}/{fname}", "numbers": _clean(numbers),
+    out = {"id": fid, "title": title, "file": f"{Path(figdir).name}/{fname}", "numbers": jsonable(numbers),
            "comment": comment}
     out.update(extra)
     return out

@@ -49,6 +49,7 @@ from wmr_sim.identify import SAMPLE_PERIOD, identify  # noqa: E402
 from wmr_sim.loop import Trace, run_closed_loop  # noqa: E402
 from wmr_sim.metrics import overshoot_pct, step_metrics  # noqa: E402
 from wmr_sim.plants import LinearPlant, MujocoPlant  # noqa: E402
+from wmr_sim.store import jsonable  # noqa: E402
 
 from .paper import CONTROLLER_LABELS, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4  # noqa: E402
 
@@ -74,27 +75,9 @@ COLORS = {"pid": "tab:red", "gpc": "tab:blue", "lqmpc": "tab:green"}
 
 
 # ----------------------------------------------------------------------------- helpers
-def _clean(x):
-    """Plain-Python, JSON-ready copy: numpy scalars/arrays converted, nan and inf -> None."""
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    return x
-
-
 def _result(fid: str, figdir: Path, fname: str, title: str, numbers: dict, comment: str) -> dict:
     return {"id": fid, "file": f"{Path(figdir).name}/{fname}", "title": title,
-            "numbers": _clean(numbers), "comment": comment}
+            "numbers": jsonable(numbers), "comment": comment}
 
 
 def _save(fig, figdir: Path, fname: str, title: str) -> None:

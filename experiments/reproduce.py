@@ -27,7 +27,7 @@ import controllers
 from wmr_sim.identify import identify
 from wmr_sim.plants import MujocoPlant
 from wmr_sim.progress import progress
-from wmr_sim.store import atomic_write_text
+from wmr_sim.store import atomic_write_text, jsonable
 
 from . import figures
 from .beyond import beyond_section
@@ -43,21 +43,6 @@ BANDS_MUJOCO = {"rise_s": 0.08, "overshoot_pct": 2.0, "max_input_rel": 0.20, "be
 #: Table 4 columns compared at half the timestep (relative change), and the absolute ones.
 TIMESTEP_REL = ("rise_time_s", "settling_time_s", "max_abs_input_v", "input_energy_v2s", "electrical_energy_j")
 TIMESTEP_ABS = ("overshoot_pct", "input_benefit_pct", "final_error_counts")
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    return x
 
 
 def _f(v, fmt=".3g", none="–"):
@@ -216,7 +201,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     report, extra = _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd)
     results.update(extra)
     report += beyond_lines
-    atomic_write_text(out / "results.json", json.dumps(_jsonable(results), indent=1, sort_keys=True))
+    atomic_write_text(out / "results.json", json.dumps(jsonable(results), indent=1, sort_keys=True))
     atomic_write_text(out / "report.md", "\n".join(report) + "\n")
     n_fig = len(list(figdir.glob("*.png")))
     n_rec = len(list(recdir.glob("*.rrd"))) if rrd else 0

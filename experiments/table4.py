@@ -17,66 +17,65 @@ import math
 
 import numpy as np
 
-import controllers
-from wmr_sim import setpoints
-from wmr_sim.loop import Trace, run_closed_loop
-from wmr_sim.metrics import step_metrics
-from wmr_sim.plants import LinearPlant, MujocoPlant
+from wmr_sim.errors import ConfigError
+from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, controller_params, simulate, \
+    trace_metrics
+from wmr_sim.run.keys import PLANT_KINDS
 
 from .paper import CONTROLLER_LABELS, TABLE4
 
-__all__ = ["CONTROLLERS", "step_trace", "table4", "format_table4"]
+__all__ = ["CONTROLLERS", "runs", "table4", "format_table4"]
 
 CONTROLLERS = ("pid", "gpc", "lqmpc")
-STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
+#: The step-response metrics of one wheel, as Table 4 reports them.
+STEP_COLUMNS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
+                "final_error_rad")
 
 
-def step_trace(controller: str, plant, params: dict | None = None, amplitude: float = 1.0,
-               t0: float = 1.0, duration: float = 4.0, **run_kw) -> Trace:
-    """Closed-loop step response of ``controller`` (paper tuning unless ``params``) on ``plant``."""
-    ctrls = controllers.build_loop(controller, params)
-    r = setpoints.step(amplitude, t0, duration)
-    return run_closed_loop(plant, ctrls, r, **run_kw)
-
-
-def _row(tr: Trace, t0: float) -> dict:
-    m = step_metrics(tr.t, tr.ref[:, 0], tr.y[:, 0], tr.u[:, 0], t0)
-    m["input_energy_v2s"] = float(m["input_energy_v2s"])
-    return m
+def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS) -> dict[str, RunDef]:
+    """Table 4 as run definitions: each controller (its default tuning) on the paper's step."""
+    keys = {"plant.kind": plant}
+    if plant == "mujoco" and timestep is not None:
+        keys["plant.timestep"] = timestep
+    return {name: RunDef.from_keys({"controller": name, **keys}, where="table4") for name in names}
 
 
 def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False,
            names: tuple[str, ...] = CONTROLLERS) -> dict:
     """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
 
-    ``names`` are the controllers (paper tuning), PID first (the reference of the
-    benefits); e.g. add ``"lqmpc-mimo"`` for the coupled law (beyond the paper).
+    ``names`` are the controllers (their default tuning: the paper's for the
+    built-in laws), PID first (the reference of the benefits); e.g. add
+    ``"lqmpc-mimo"`` for the coupled law or an outside ``"module:Class"``.
     On MuJoCo the linear plant is run too, for the RMS output difference
     ("almost identical" responses, paper sections 4-6).
     """
     names = tuple(names)
     if not names or names[0] != "pid":
-        from wmr_sim.errors import ConfigError
         raise ConfigError(f"controllers: expected a list starting with 'pid' (the reference), got {list(names)}")
-    if plant not in ("linear", "mujoco"):
-        from wmr_sim.errors import ConfigError
+    if plant not in PLANT_KINDS:
         raise ConfigError(f"plant: expected 'linear' or 'mujoco', got {plant!r}")
-    t0 = STEP["t0"]
-    rows, traces = {}, {}
-    lin = LinearPlant()
-    mj = MujocoPlant(timestep=timestep) if plant == "mujoco" else None
+    t0 = PAPER_STEP["t0"]
+    rows, traces, params = {}, {}, {}
+    defs = runs(plant, timestep, names)
+    lin_defs = runs("linear", None, names) if plant == "mujoco" else defs
+    lin = build_plant(lin_defs[names[0]])
+    mj = build_plant(defs[names[0]]) if plant == "mujoco" else None
     for name in names:
-        tr_lin = step_trace(name, lin, **STEP)
-        tr = step_trace(name, mj, **STEP) if mj is not None else tr_lin
-        row = _row(tr, t0)
-        row["right_wheel"] = step_metrics(tr.t, tr.ref[:, 1], tr.y[:, 1], tr.u[:, 1], t0)
-        row["fallbacks"] = int(tr.fallbacks.sum())
+        tr_lin = simulate(lin_defs[name], plant=lin)
+        ctrls = build_controllers(defs[name])
+        params[name] = controller_params(ctrls)
+        tr = simulate(defs[name], plant=mj, controllers=ctrls) if mj is not None else tr_lin
+        m = trace_metrics(tr, defs[name])
+        row = {k: m[k + "_left"] for k in STEP_COLUMNS}
+        row["right_wheel"] = {k: m[k + "_right"] for k in STEP_COLUMNS}
+        row["fallbacks"] = m["fallbacks"]
         if mj is not None:
-            row["final_error_counts"] = float(abs(tr.ref[-1, 0] - tr.y[-1, 0]) / mj.count_rad)
-            row["max_terminal_voltage_v"] = float(np.max(np.abs(tr.voltage[:, 0])))
-            row["electrical_energy_j"] = float(tr.energy[-1, 0])
+            row["final_error_counts"] = m["final_error_counts_left"]
+            row["max_terminal_voltage_v"] = m["peak_terminal_voltage_v_left"]
+            row["electrical_energy_j"] = m["electrical_energy_j_left"]
             row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
-            row["peak_slip_rad"] = float(np.max(np.abs(tr.theta[:, 0] - tr.y[:, 0])))
+            row["peak_slip_rad"] = m["peak_slip_rad_left"]
         row["paper"] = TABLE4.get(name)
         rows[name] = row
         traces[name] = (tr, tr_lin)
@@ -91,24 +90,19 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         "plant": plant,
         "timestep_s": (mj.timestep if mj is not None else lin.timestep),
         "count_rad": (mj.count_rad if mj is not None else None),
-        "setpoint": {"kind": "step", "amplitude_rad": STEP["amplitude"], "t0_s": t0,
-                     "duration_s": STEP["duration"], "ts_s": 0.01},
+        "setpoint": {"kind": "step", "amplitude_rad": PAPER_STEP["amplitude"], "t0_s": t0,
+                     "duration_s": PAPER_STEP["duration"], "ts_s": TS},
         "conventions": {"rise": "10-90 % of the step, interpolated crossings",
                         "settling": "5 % band, measured from the 10 % crossing (reproduces the paper)",
                         "max_input": "max |u| of the controller output (friction feedforward excluded)",
                         "input_energy": "integral u^2 dt of the controller output",
                         "electrical_energy": "integral U i dt at the motor terminals (MuJoCo only)"},
-        "params": {name: _params(name) for name in names},
+        "params": params,
         "rows": rows,
     }
     if with_traces:
         out["_traces"] = traces
     return out
-
-
-def _params(name: str) -> dict:
-    c = controllers.build_loop(name)
-    return (c if getattr(c, "mimo", False) else c[0]).params
 
 
 def format_table4(res: dict) -> str:

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from wmr_sim.cli import main
+from experiments.cli import main
 
 # Paper, Table 4 (linear-model simulation).
 PAPER = {"pid": (0.51, 12.0, None), "gpc": (0.33, 3.1, 74.0), "lqmpc": (0.34, 2.44, 80.0)}
@@ -51,11 +51,12 @@ def test_run_json_has_every_field(capsys):
     res = json.loads(out)
     assert res["controller"] == "gpc" and res["plant"] == "linear"
     assert res["params"]["ny"] == 20 and res["params"]["lam"] == 0.5 and res["params"]["na"] == 18
-    for side in ("left", "right"):
-        assert set(res["metrics"][side]) >= {"rise_time_s", "settling_time_s", "overshoot_pct",
-                                             "max_abs_input_v", "input_energy_v2s", "final_error_rad"}
+    # Flat metric names, the same as sweep rows and check specs use (docs/sweeps.md).
+    from wmr_sim.run import METRIC_NAMES
+    assert set(res["metrics"]) == set(METRIC_NAMES)
+    assert res["metrics"]["electrical_energy_j_left"] is None        # no current on the linear plant
+    assert res["run"] == {"controller": "gpc", "gpc.lam": 0.5, "gpc.ny": 20, "plant.kind": "linear"}
     assert res["timing"]["controller_step_median_us"] > 0
-    assert res["timing"]["controller_step_p99_us"] >= res["timing"]["controller_step_median_us"]
 
 
 def test_run_ramp_on_mujoco(capsys):
@@ -63,7 +64,7 @@ def test_run_ramp_on_mujoco(capsys):
                          "--slope", "2", "--duration", "2", "--json")
     assert rc == 0
     res = json.loads(out)
-    assert abs(res["metrics"]["left"]["final_error_rad"]) < 0.2      # tracking a 2 rad/s ramp
+    assert abs(res["metrics"]["final_error_rad_left"]) < 0.2      # tracking a 2 rad/s ramp
 
 
 @pytest.mark.parametrize("argv,words", [
@@ -90,7 +91,8 @@ def test_bad_lqmpc_r_is_one_line_exit_2(capsys):
 def test_bad_set_point_and_timestep_are_one_line_exit_2(capsys):
     assert "t0" in one_line_error(capsys, "run", "--plant", "linear", "--t0", "9")
     assert "not a whole multiple" in one_line_error(capsys, "identify", "--timestep", "0.003")
-    assert "invalid choice" in one_line_error(capsys, "run", "--controller", "mpc")
+    line = one_line_error(capsys, "run", "--controller", "mpc")
+    assert "controller" in line and "'mpc'" in line and "module:Class" in line
     assert "invalid choice" in one_line_error(capsys, "nonsense")
 
 

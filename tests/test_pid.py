@@ -106,7 +106,7 @@ def test_params_and_strings():
     c = build("pid", {"kp": "5.5", "constrained": "false"})
     assert c.params["kp"] == 5.5 and c.params["constrained"] is False and c.params["tau_i"] == TI
     assert c.preview == 1 and c.fallbacks == 0
-    with pytest.raises(TuningError, match="name"):
+    with pytest.raises(TuningError, match="controller.*pi"):
         build("pi", {})
     assert "mujoco" not in controllers.__dict__
 

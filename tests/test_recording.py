@@ -132,7 +132,7 @@ def test_linear_plant_recording_has_plots_and_no_robot(tmp_path):
 
 
 def test_cli_run_rrd_records_the_body_poses(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     p = tmp_path / "cli.rrd"
     assert main(["run", "--controller", "pid", "--duration", "1", "--t0", "0.2", "--rrd", str(p)]) == 0
     capsys.readouterr()
@@ -154,7 +154,7 @@ def test_replay_uses_the_native_viewer_binary(tmp_path):
 
 
 def test_replay_bad_files_fail_with_one_line(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     assert main(["replay", str(tmp_path / "none.rrd")]) == 2
     assert "not found" in capsys.readouterr().err
     (tmp_path / "x.rrd").write_text("hello")
@@ -192,7 +192,7 @@ def test_replay_web_serves_on_loopback_only_and_stops(tmp_path, mujoco_run):
     plant, tr = mujoco_run
     rrd = record_trace(tmp_path / "web.rrd", tr, plant, name="web")
     grpc, http = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "wmr_sim", "replay", "--web", "--port", str(grpc),
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "replay", "--web", "--port", str(grpc),
                              "--web-viewer-port", str(http), str(rrd)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True,
                             # a background test run inherits SIGINT ignored: restore a terminal's

@@ -66,7 +66,7 @@ def test_report_numbers_meet_the_timestep_goal(out):
 
 
 def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     assert main(["reproduce", "--out", str(tmp_path / "o"), "--no-rrd"]) == 0
     _, err = capfd.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]

@@ -61,7 +61,7 @@ def test_write_csv_is_the_trace_columns_exactly(tmp_path, linear_trace):
 
 
 def test_cli_run_csv(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     p = tmp_path / "run.csv"
     assert main(["run", "--plant", "linear", "--controller", "pid", "--duration", "1", "--csv", str(p)]) == 0
     capsys.readouterr()

@@ -128,7 +128,7 @@ def test_malformed_spec_fails_before_any_run(tmp_path, text, words):
 
 
 def test_cli_bad_spec_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     spec = _write(tmp_path, "[grid]\ncontroller = ['pid', 'gpc']\nmodel.mass = [1.0]")
     out = tmp_path / "out"
     assert main(["sweep", str(spec), "--out", str(out)]) == 2
@@ -148,7 +148,7 @@ def test_unreachable_dask_address_fails_in_seconds_with_one_line(tmp_path):
     port = s.getsockname()[1]
     s.close()                      # nothing listens there now
     t = time.monotonic()
-    r = subprocess.run([sys.executable, "-m", "wmr_sim", "sweep", str(SWEEPS / "smoke.toml"), "--out",
+    r = subprocess.run([sys.executable, "-m", "experiments.cli", "sweep", str(SWEEPS / "smoke.toml"), "--out",
                         str(tmp_path / "o"), "--executor", f"dask://127.0.0.1:{port}"],
                        capture_output=True, text=True, timeout=60)
     assert time.monotonic() - t < 15
@@ -235,7 +235,8 @@ def test_model_variations_reach_the_compiled_mujoco_model():
     m0 = nominal.model
     cfg = {"model.mass_scale": 1.2, "model.tyre_friction": 0.5, "model.tyre_stiffness": 2e5,
            "model.armature": 2.5e-3, "motor.R": 5.0, "plant.settle": 0.0}
-    p = build_plant(cfg)
+    from wmr_sim.run import RunDef
+    p = build_plant(RunDef.from_keys(cfg))
     m = p.model
     assert m.body_mass.sum() == pytest.approx(1.2 * m0.body_mass.sum(), rel=1e-12)
     assert m.body_inertia[1:] == pytest.approx(1.2 * m0.body_inertia[1:], rel=1e-12)
@@ -247,7 +248,7 @@ def test_model_variations_reach_the_compiled_mujoco_model():
         assert m.geom_solref[gid][1] == m0.geom_solref[gid][1]
     assert m.dof_armature[p.index.wheel_dof] == pytest.approx([2.5e-3, 2.5e-3])
     assert p.params.motor.R == 5.0 and nominal.params.motor.R == 4.5
-    frame = build_plant({"model.frame_mass": 3.0, "plant.settle": 0.0}).model
+    frame = build_plant(RunDef.from_keys({"model.frame_mass": 3.0, "plant.settle": 0.0})).model
     fid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "frame")
     assert frame.body_mass[fid] == 3.0
     assert frame.body_inertia[fid] == pytest.approx(m0.body_inertia[fid] * 3.0 / m0.body_mass[fid])
@@ -379,7 +380,7 @@ def _default_sigint():
 
 
 def _start(args, cwd):
-    return subprocess.Popen([sys.executable, "-m", "wmr_sim", "sweep", *args], cwd=cwd, stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "experiments.cli", "sweep", *args], cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_default_sigint)
 
@@ -454,7 +455,7 @@ def test_killed_sweep_leaves_no_half_written_file(tmp_path):
 
 
 def test_cli_sweep_prints_the_summary(tmp_path, capsys):
-    from wmr_sim.cli import main
+    from experiments.cli import main
     spec = _write(tmp_path, TINY.replace("samples = 2", "samples = 1"))
     assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--executor", "inline", "--quiet"]) == 0
     out = capsys.readouterr().out

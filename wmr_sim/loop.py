@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from controllers.models import TS_PAPER
+
 from .errors import ConfigError, InputError
 from .plants import Plant, Sample
 
@@ -120,7 +122,7 @@ def control_substeps(control_period: float, timestep: float) -> int:
     return int(n)
 
 
-def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = 0.01,
+def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = TS_PAPER,
                     friction_ff: float | None = None, reset: bool = True,
                     record_bodies: bool = False, disturbance=None) -> Trace:
     """Run ``controllers`` (one per wheel, or one coupled law) against ``plant`` over the ``reference``.

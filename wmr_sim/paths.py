@@ -60,7 +60,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ConfigError
-from .setpoints import check_number
+from .setpoints import TS, check_number
 
 __all__ = ["PlanarPath", "PathSetpoints", "figure_eight", "rounded_square", "circle", "path_setpoints",
            "plant_path_setpoints", "cross_track_error", "DS"]
@@ -337,7 +337,7 @@ def _speed_profile(kappa: np.ndarray, ds: float, hb: float, v_max: float, a_max:
 
 def path_setpoints(path: PlanarPath, wheel_radius: float, track_width: float, *, v_max: float = 0.3,
                    a_max: float = 0.6, a_lat: float = 0.6, t0: float = 0.5, hold: float = 1.0,
-                   ts: float = 0.01) -> PathSetpoints:
+                   ts: float = TS) -> PathSetpoints:
     """Velocity profile along ``path`` and the two wheel-angle set points, sampled every ``ts`` [s].
 
     Parameters

@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 from scipy.linalg import expm
 
-from controllers.models import K_PAPER, TAU_PAPER
+from controllers.models import K_PAPER, TAU_PAPER, TS_PAPER
 
 from . import actuation as _act
 from .errors import ConfigError, SimulationDiverged
@@ -125,7 +125,7 @@ class LinearPlant(Plant):
 
     name = "linear"
 
-    def __init__(self, K: float = K_PAPER, tau: float = TAU_PAPER, timestep: float = 0.01,
+    def __init__(self, K: float = K_PAPER, tau: float = TAU_PAPER, timestep: float = TS_PAPER,
                  quantise: bool = False, params: RobotParams = DEFAULT):
         if not (math.isfinite(timestep) and timestep > 0):
             raise ConfigError(f"timestep: expected a finite time > 0 s, got {timestep!r}")

@@ -40,7 +40,7 @@ import numpy as np
 
 from .errors import ConfigError, WmrSimError
 
-__all__ = ["record_trace", "write_blueprint", "rerun_binary", "add_replay_parser", "cmd_replay", "VISUAL_GROUP", "ReplayError"]
+__all__ = ["record_trace", "write_blueprint", "rerun_binary", "replay", "VISUAL_GROUP", "ReplayError"]
 
 #: MJCF geom group of the visual geoms (robot_mjcf/wmr.xml, default class "visual").
 VISUAL_GROUP = 2
@@ -282,24 +282,25 @@ def _port(name: str, v: int) -> int:
     return v
 
 
-def cmd_replay(a) -> int:
-    """``wmr-sim replay FILE.rrd [--web]``: open a recording in the rerun viewer."""
-    p = Path(a.file)
+def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 9090) -> int:
+    """Open a recording in the rerun viewer (``web``: serve the web viewer on 127.0.0.1); its exit code."""
+    p = Path(file)
     if not p.is_file():
         raise ConfigError(f"replay: recording not found: {p}")
     with open(p, "rb") as f:
         head = f.read(4)
     if head[:3] != b"RRF":
         raise ConfigError(f"replay: {p} is not a rerun recording (.rrd); got a file starting with {head!r}")
-    port, wport = _port("port", a.port), _port("web-viewer-port", a.web_viewer_port)
+    port, wport = _port("port", port), _port("web-viewer-port", web_viewer_port)
     with tempfile.TemporaryDirectory(prefix="wmr-sim-replay-") as tmp:
         bp = write_blueprint(Path(tmp) / "wmr-sim.rbl")
-        return _run_viewer(replay_command(p, web=a.web, port=port, web_viewer_port=wport, blueprint=bp), a, p)
+        return _run_viewer(replay_command(p, web=web, port=port, web_viewer_port=wport, blueprint=bp),
+                           web, port, wport, p)
 
 
-def _run_viewer(cmd: list[str], a, p: Path) -> int:
-    if a.web:
-        print(f"serving {p} on http://127.0.0.1:{a.web_viewer_port} (gRPC 127.0.0.1:{a.port}); "
+def _run_viewer(cmd: list[str], web: bool, port: int, wport: int, p: Path) -> int:
+    if web:
+        print(f"serving {p} on http://127.0.0.1:{wport} (gRPC 127.0.0.1:{port}); "
               f"Ctrl-C to stop", file=sys.stderr, flush=True)
     try:
         proc = subprocess.Popen(cmd)
@@ -325,15 +326,3 @@ def _run_viewer(cmd: list[str], a, p: Path) -> int:
     finally:
         if old is not None:
             signal.signal(signal.SIGTERM, old)
-
-
-def add_replay_parser(sub) -> None:
-    """Add the ``replay`` subcommand to the CLI's subparsers."""
-    s = sub.add_parser("replay", help="open a rerun recording (.rrd) in the viewer, or serve the web viewer "
-                                      "on 127.0.0.1")
-    s.add_argument("file", metavar="FILE.rrd")
-    s.add_argument("--web", action="store_true", help="serve the web viewer (bound to 127.0.0.1 only)")
-    s.add_argument("--port", type=int, default=9876, help="gRPC port of the web mode (default 9876)")
-    s.add_argument("--web-viewer-port", type=int, default=9090, help="HTTP port of the web viewer (default 9090)")
-    s.set_defaults(func=cmd_replay)
-

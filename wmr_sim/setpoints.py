@@ -16,10 +16,18 @@ import numpy as np
 
 from dataclasses import dataclass
 
+from controllers.models import TS_PAPER
+
 from .errors import ConfigError
 
-__all__ = ["time_grid", "step", "ramp", "trapezoid_profile", "trapezoid", "Straight", "Turn", "Arc",
+__all__ = ["TS", "PAPER_STEP", "time_grid", "step", "ramp", "trapezoid_profile", "trapezoid", "Straight", "Turn", "Arc",
            "Manoeuvre", "manoeuvre"]
+
+
+#: The control period [s] (100 Hz, paper section 4); its one home is controllers.models.TS_PAPER.
+TS = TS_PAPER
+#: The paper's step (Table 4): 1 rad at t0 = 1 s, 4 s in all. The one home of these defaults.
+PAPER_STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
 
 
 def check_number(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
@@ -34,14 +42,15 @@ def check_number(name: str, value, *, positive: bool = False, nonneg: bool = Fal
     return float(value)
 
 
-def time_grid(duration: float, ts: float = 0.01) -> np.ndarray:
+def time_grid(duration: float, ts: float = TS) -> np.ndarray:
     """Sample times [s] 0, ts, ..., duration."""
     duration = check_number("duration", duration, positive=True)
     ts = check_number("ts", ts, positive=True)
     return np.arange(int(round(duration / ts)) + 1) * ts
 
 
-def step(amplitude: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float = 0.01) -> np.ndarray:
+def step(amplitude: float = PAPER_STEP["amplitude"], t0: float = PAPER_STEP["t0"],
+         duration: float = PAPER_STEP["duration"], ts: float = TS) -> np.ndarray:
     """Step of ``amplitude`` [rad] at ``t0`` [s]: r_k = amplitude for t_k >= t0, else 0."""
     a = check_number("amplitude", amplitude)
     t0 = check_number("t0", t0, nonneg=True)
@@ -51,7 +60,7 @@ def step(amplitude: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: flo
     return np.where(t >= t0 - 1e-9, a, 0.0)
 
 
-def ramp(slope: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float = 0.01,
+def ramp(slope: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float = TS,
          amplitude: float | None = None) -> np.ndarray:
     """Ramp of ``slope`` [rad/s] starting at ``t0`` [s], held once it reaches ``amplitude`` [rad] (if given)."""
     s = check_number("slope", slope)
@@ -64,7 +73,7 @@ def ramp(slope: float = 1.0, t0: float = 1.0, duration: float = 4.0, ts: float =
     return r
 
 
-def trapezoid_profile(distance: float, v_max: float, a_max: float, ts: float = 0.01) -> np.ndarray:
+def trapezoid_profile(distance: float, v_max: float, a_max: float, ts: float = TS) -> np.ndarray:
     """Position samples [same unit as ``distance``] of a trapezoidal velocity profile from 0 to ``distance``.
 
     Accelerates at ``a_max`` to ``v_max``, cruises, decelerates at ``a_max``;
@@ -93,7 +102,7 @@ def trapezoid_profile(distance: float, v_max: float, a_max: float, ts: float = 0
 
 
 def trapezoid(distance: float = 1.0, v_max: float = 2.0, a_max: float = 5.0, t0: float = 1.0,
-              duration: float = 4.0, ts: float = 0.01) -> np.ndarray:
+              duration: float = 4.0, ts: float = TS) -> np.ndarray:
     """Wheel-angle set point [rad] following a trapezoidal velocity profile from ``t0``, then held.
 
     ``distance`` [rad], ``v_max`` [rad/s], ``a_max`` [rad/s^2].
@@ -167,7 +176,7 @@ def _wheel_travel(seg, b: float) -> tuple[float, float, float, float]:
 
 def manoeuvre(segments, wheel_radius: float, track_width: float, *, v_max: float = 0.3,
               a_max: float = 0.6, t0: float = 0.5, hold: float = 1.0, pause: float = 0.2,
-              ts: float = 0.01) -> Manoeuvre:
+              ts: float = TS) -> Manoeuvre:
     """Turn a list of segments into the two wheel-angle set points (paper section 2, Fig. 3).
 
     Each segment follows a trapezoidal velocity profile in which the faster

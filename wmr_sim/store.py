@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import WmrSimError
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
+__all__ = ["jsonable", "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
            "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
 
 #: Trace arrays written to each run's .npz (plus ``meta_json``, a JSON string, and ``body_names``).
@@ -100,6 +100,30 @@ def atomic_write_text(path: str | os.PathLike, text: str, durable: bool = False)
     atomic_write_bytes(path, text.encode("utf-8"), durable)
 
 
+def jsonable(x):
+    """Plain-Python, JSON-ready copy: numpy scalars and arrays converted, nan and inf -> None, paths -> str.
+
+    Keys starting with ``_`` are left out (private entries such as traces). The
+    one JSON cleaner of the project: reports, ``--json`` outputs and checks use it.
+    """
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items() if not str(k).startswith("_")}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
 def _json_default(o):
     if isinstance(o, np.integer):
         return int(o)
@@ -114,7 +138,7 @@ def _json_default(o):
 
 def write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+    atomic_write_text(path, json.dumps(jsonable(obj), indent=2, sort_keys=False) + "\n")
 
 
 def write_csv(path: str | os.PathLike, trace) -> None:

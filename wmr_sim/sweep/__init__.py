@@ -1,6 +1,6 @@
 """Batch experiments: TOML sweep specs, local or dask execution, a resumable result store.
 
-``wmr-sim sweep SPEC.toml [--executor local|dask|dask://HOST:PORT] [--workers N] [--out DIR] [--resume]``
+The engine of ``wmr-sim sweep`` (its command line: :mod:`experiments.cli.sweep`).
 
 Public API
 ----------
@@ -15,63 +15,9 @@ Public API
 """
 from __future__ import annotations
 
-import sys
-
 from .runner import ExecutorError, SweepResult, format_summary, run_sweep, summarise
 from .spec import Spec, expand, load_spec, parameters, parse_spec, run_id
 from .worker import run_batch
 
 __all__ = ["load_spec", "parse_spec", "expand", "run_id", "parameters", "Spec", "run_sweep", "SweepResult",
-           "ExecutorError", "run_batch", "summarise", "format_summary", "add_sweep_parser", "cmd_sweep"]
-
-
-def cmd_sweep(a) -> int:
-    """``wmr-sim sweep``: run a spec; exit 0 when every run is stored, 130 on Ctrl-C, 1 if runs were lost."""
-    spec = load_spec(a.spec)
-    if a.dry_run:
-        runs = expand(spec)
-        ctrls = sorted({r["config"]["controller"] for r in runs})
-        print(f"{spec.name}: {len(runs)} runs (controllers {', '.join(ctrls)}; "
-              f"{spec.samples or 'no'} random draws)")
-        for r in runs[: a.dry_run_show]:
-            print(f"  {r['run_id']}  " + ", ".join(f"{k}={v}" for k, v in r["config"].items()))
-        if len(runs) > a.dry_run_show:
-            print(f"  ... {len(runs) - a.dry_run_show} more")
-        return 0
-    if a.retry_failed and not a.resume:
-        from ..errors import ConfigError
-        raise ConfigError("--retry-failed: only with --resume (it reruns the failed runs of a stored sweep)")
-    res = run_sweep(spec, a.out, executor=a.executor, workers=a.workers, resume=a.resume,
-                    retry_failed=a.retry_failed, show_progress=not a.quiet)
-    print(f"sweep {spec.name}: {res.total} runs; {res.skipped} already stored, {res.ran} run now "
-          f"({res.ok} ok, {res.failed} failed) in {res.elapsed_s:.1f} s"
-          + (f", {res.rate_per_min:.0f} runs/min" if res.ran else "") + f" on {res.executor}")
-    print(format_summary(res.summary))
-    print(f"results: {res.out}/runs.parquet, traces in {res.out}/traces/, summary in {res.out}/summary.md")
-    if res.interrupted:
-        print(f"wmr-sim: sweep interrupted; every finished run is stored: rerun with --resume --out {res.out} "
-              f"to finish it", file=sys.stderr)
-        return 130
-    if res.lost:
-        print(f"wmr-sim: error: {res.lost} run(s) lost with their worker ({res.errors[0]}); rerun with "
-              f"--resume --out {res.out}", file=sys.stderr)
-        return 1
-    return 0
-
-
-def add_sweep_parser(sub) -> None:
-    """Add the ``sweep`` subcommand to the CLI's subparsers."""
-    s = sub.add_parser("sweep", help="batch experiments from a TOML spec (grids, Monte-Carlo draws), "
-                                     "local processes or dask, resumable")
-    s.add_argument("spec", metavar="SPEC.toml", help="sweep specification (see docs/sweeps.md)")
-    s.add_argument("--executor", default="local", metavar="local|dask|dask://HOST:PORT",
-                   help="local worker processes (default), a dask LocalCluster on 127.0.0.1, or a running "
-                        "dask scheduler")
-    s.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes (default: the number of CPUs; ignored for dask://)")
-    s.add_argument("--out", default=None, metavar="DIR", help="result folder (default out/sweeps/<name>)")
-    s.add_argument("--resume", action="store_true", help="skip the runs already stored in --out")
-    s.add_argument("--retry-failed", action="store_true", help="with --resume: run the stored failed runs again")
-    s.add_argument("--dry-run", action="store_true", help="validate the spec and list its runs; run nothing")
-    s.add_argument("--quiet", action="store_true", help="no progress output")
-    s.set_defaults(func=cmd_sweep, dry_run_show=10)
+           "ExecutorError", "run_batch", "summarise", "format_summary"]

@@ -49,7 +49,7 @@ import numpy as np
 from ..errors import ConfigError, WmrSimError
 from ..progress import progress
 from ..store import ResultStore, atomic_write_text, write_json
-from .spec import Spec, expand, load_spec, parameters
+from .spec import Spec, expand, load_spec
 from .worker import METRIC_NAMES, NONDETERMINISTIC, WHEEL_METRICS, plant_key, run_batch, worker_init
 
 __all__ = ["run_sweep", "SweepResult", "ExecutorError", "make_batches", "row_schema", "summarise",
@@ -239,16 +239,29 @@ def make_batches(runs: list[dict], batch_size: int | None, workers: int) -> list
 def row_schema(spec: Spec):
     """pyarrow schema of the run rows of ``spec``: ids, status, configuration columns, metrics."""
     import pyarrow as pa
-    P = parameters()
+    from ..run.keys import ALIAS_PREFIX, lookup
     types = {"real": pa.float64(), "real_or_none": pa.float64(), "int": pa.int64(), "bool": pa.bool_(),
-             "choice": pa.string()}
+             "choice": pa.string(), "str": pa.string(), "path_or_none": pa.string()}
+
+    def any_type(path):
+        # An outside controller's undeclared tuning: the type of the values the spec gives it.
+        vals = list(spec.grid.get(path, [])) + ([spec.base[path]] if path in spec.base else [])
+        if path in spec.random or (vals and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                for v in vals)):
+            return pa.int64() if vals and all(isinstance(v, int) for v in vals) and path not in spec.random \
+                else pa.float64()
+        if vals and all(isinstance(v, bool) for v in vals):
+            return pa.bool_()
+        return pa.string()
     fields = [pa.field("run_id", pa.string()), pa.field("status", pa.string()), pa.field("error", pa.string()),
               pa.field("warnings", pa.string()), pa.field("controller", pa.string())]
     if spec.samples:
         fields.append(pa.field("sample", pa.int64()))
     for path in spec.params_used():
         if path != "controller":
-            fields.append(pa.field(path, types[P[path].kind]))
+            kind = lookup(path, spec.source, spec.aliases).kind
+            fields.append(pa.field(path, any_type(path) if kind == "any" else types[kind]))
+    fields += [pa.field(ALIAS_PREFIX + a, pa.string()) for a in spec.aliases if a in spec.controllers]
     fields += [pa.field(m, pa.int64() if m == "fallbacks" else pa.float64()) for m in METRIC_NAMES]
     fields += [pa.field("ctrl_step_us_median", pa.float64()), pa.field("wall_s", pa.float64()),
                pa.field("config_json", pa.string()), pa.field("controller_params_json", pa.string())]
@@ -581,3 +594,27 @@ def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
             res.failed += 1
     bar.update(len(results))
     res.timeline.append((time.perf_counter() - res.t_start, res.ran))
+
+
+def run_rows(runs: list[dict], *, executor: str = "inline", workers: int | None = None) -> dict:
+    """Run ``runs`` (``{"run_id", "config"}``) on an executor without a store; their rows by run id.
+
+    For checks: nothing is written, a lost batch raises :class:`ExecutorError`.
+    """
+    ex = make_executor(executor, workers)
+    rows: dict = {}
+    try:
+        futures = [ex.submit(run_batch, b, False, False) for b in make_batches(runs, None, ex.workers)]
+        for f in cf.as_completed(futures):
+            try:
+                results = f.result()
+            except Exception as exc:   # the worker died or the task could not run
+                raise ExecutorError(f"a batch of runs was lost with its worker: {type(exc).__name__}: "
+                                    f"{' '.join(str(exc).split())}") from None
+            for r in results:
+                rows[r["run_id"]] = r["row"]
+    except BaseException:
+        ex.close(abort=True)
+        raise
+    ex.close()
+    return rows

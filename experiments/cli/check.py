@@ -1,0 +1,100 @@
+"""``wmr-sim check SPEC.toml``: step-response gates for CI; exit 0 all pass, 1 any fails, 2 bad spec."""
+from __future__ import annotations
+
+import json
+import sys
+import xml.etree.ElementTree as ET
+
+from .common import print_json
+
+__all__ = ["add_parser", "cmd_check", "junit_xml", "markdown"]
+
+
+def junit_xml(results, source: str, elapsed_s: float) -> str:
+    """A JUnit XML report: one testcase per check, a failure element for each failed one."""
+    fails = sum(not r.passed for r in results)
+    suite = ET.Element("testsuite", name=f"wmr-sim check {source}", tests=str(len(results)),
+                       failures=str(fails), errors="0", skipped="0", time=f"{elapsed_s:.3f}")
+    for r in results:
+        case = ET.SubElement(suite, "testcase", classname="wmr-sim.check", name=r.name)
+        if not r.passed:
+            f = ET.SubElement(case, "failure", message="; ".join(r.failures), type="CheckFailed")
+            f.text = "\n".join(r.failures)
+    ET.indent(suite)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(suite, encoding="unicode") + "\n"
+
+
+def markdown(results, source: str) -> str:
+    """A Markdown table fit for a CI job summary."""
+    n_ok = sum(r.passed for r in results)
+    lines = [f"### wmr-sim check `{source}`: {n_ok} of {len(results)} passed", "",
+             "| check | result | runs | details |", "|---|---|---|---|"]
+    for r in results:
+        detail = "; ".join(r.failures) if r.failures else ", ".join(
+            f"{k} = {v:.4g}" for k, v in list(r.values.items())[:6])
+        lines.append(f"| {r.name} | {'PASS' if r.passed else '**FAIL**'} | {r.runs} | "
+                     f"{detail.replace('|', '/')} |")
+    return "\n".join(lines) + "\n"
+
+
+def _baseline(path) -> dict:
+    from wmr_sim.errors import ConfigError
+    try:
+        with open(path, encoding="utf-8") as f:
+            doc = json.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"--baseline: file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--baseline {path}: not a JSON file of `wmr-sim check --json`: {exc}") from None
+    checks = doc.get("checks") if isinstance(doc, dict) else None
+    if not isinstance(checks, list) or not all(isinstance(c, dict) and "name" in c for c in checks):
+        raise ConfigError(f"--baseline {path}: expected the output of `wmr-sim check --json` "
+                          f"(an object with a 'checks' list)")
+    return {c["name"]: {k: v for k, v in (c.get("values") or {}).items() if isinstance(v, (int, float))}
+            for c in checks}
+
+
+def cmd_check(a) -> int:
+    import time
+
+    from wmr_sim.checks import load_checks, run_checks
+    from wmr_sim.errors import ConfigError
+    from wmr_sim.store import atomic_write_text, jsonable
+
+    if not (a.rtol >= 0 and a.rtol < float("inf")):
+        raise ConfigError(f"--rtol: expected a finite number >= 0, got {a.rtol!r}")
+    cs = load_checks(a.spec)                     # every key, metric and controller checked before any run
+    baseline = _baseline(a.baseline) if a.baseline else None
+    t = time.perf_counter()
+    results = run_checks(cs, executor=a.executor, workers=a.workers, baseline=baseline, rtol=a.rtol)
+    elapsed = time.perf_counter() - t
+    if a.junit:
+        atomic_write_text(a.junit, junit_xml(results, a.spec, elapsed))
+    if a.markdown:
+        atomic_write_text(a.markdown, markdown(results, a.spec))
+    if a.json:
+        print_json({"spec": a.spec, "passed": all(r.passed for r in results),
+                    "checks": [{"name": r.name, "passed": r.passed, "failures": r.failures, "runs": r.runs,
+                                "values": jsonable(r.values), "errors": r.errors} for r in results]})
+    else:
+        for r in results:
+            print(r.line())
+        print(f"{sum(r.passed for r in results)} of {len(results)} checks passed ({len(cs.runs)} runs, "
+              f"{elapsed:.1f} s)", file=sys.stderr)
+    return 0 if all(r.passed for r in results) else 1
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("check", help="step-response gates from a TOML check spec (docs/checks.md); exit 0 when "
+                                     "all pass, 1 when any fails, 2 on a bad spec")
+    s.add_argument("spec", metavar="SPEC.toml")
+    s.add_argument("--junit", metavar="FILE", help="write a JUnit XML report (one testcase per check)")
+    s.add_argument("--markdown", metavar="FILE", help="write a Markdown table (for a CI job summary)")
+    s.add_argument("--json", action="store_true", help="print one JSON object (also a --baseline file)")
+    s.add_argument("--baseline", metavar="OLD.json",
+                   help="a previous --json output: also fail a check whose metric got worse by more than --rtol")
+    s.add_argument("--rtol", type=float, default=0.05, help="relative tolerance against the baseline (0.05)")
+    s.add_argument("--executor", default="local", metavar="inline|local|dask|dask://HOST:PORT",
+                   help="where the runs go (as for sweeps; default local processes)")
+    s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: CPUs)")
+    s.set_defaults(func=cmd_check)

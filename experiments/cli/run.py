@@ -1,0 +1,103 @@
+"""``wmr-sim run``: one closed-loop run, from options and any run key (``--set KEY=VALUE``)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .common import add_controller_options, print_json
+
+__all__ = ["add_parser", "cmd_run", "rundef_from_args"]
+
+#: Option -> run key (the option's value is typed by argparse; --set values by the key's kind).
+OPTION_KEYS = {"plant": "plant.kind", "setpoint": "setpoint.kind", "amplitude": "setpoint.amplitude",
+               "slope": "setpoint.slope", "t0": "setpoint.t0", "duration": "setpoint.duration",
+               "timestep": "plant.timestep", "actuation": "plant.actuation"}
+
+
+def rundef_from_args(a):
+    """The :class:`~wmr_sim.run.RunDef` of ``run``'s options, ``--param`` and ``--set``."""
+    from wmr_sim.errors import ConfigError
+    from wmr_sim.run import RunDef, split_pairs
+
+    keys = {"controller": a.controller}
+    for opt, key in OPTION_KEYS.items():
+        v = getattr(a, opt)
+        if v is not None:
+            keys[key] = v
+    text = {}
+    for k, v in split_pairs(a.set, "--set").items():
+        if k in keys and k != "controller":
+            raise ConfigError(f"--set {k}: also given by an option ({keys[k]!r}); give it once")
+        text[k] = v
+    if "controller" in text:
+        keys["controller"] = text.pop("controller")
+    for k, v in split_pairs(a.param, "--param").items():
+        key = f"{keys['controller']}.{k}"
+        if key in text:
+            raise ConfigError(f"--param {k}: also given as --set {key}; give it once")
+        text[key] = v
+    typed = RunDef.from_keys(keys, where="run")      # options first: their own messages
+    return RunDef.from_keys({**typed.config, **text} if text else dict(typed.config), where="run", text=True)
+
+
+def cmd_run(a) -> int:
+    from wmr_sim.run import build_controllers, build_plant, controller_params, simulate, trace_metrics
+
+    rd = rundef_from_args(a)
+    plant = build_plant(rd)
+    ctrls = build_controllers(rd)
+    tr = simulate(rd, plant=plant, controllers=ctrls, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")
+    metrics = trace_metrics(tr, rd)
+    out = {
+        "controller": rd.controller, "plant": rd.plant_kind, "params": controller_params(ctrls),
+        "run": dict(rd.config), "run_id": rd.run_id,
+        "setpoint": {"kind": rd.get("setpoint.kind"), "amplitude_rad": rd.get("setpoint.amplitude"),
+                     "slope_rad_s": rd.get("setpoint.slope"), "t0_s": rd.t0,
+                     "duration_s": rd.get("setpoint.duration")},
+        "metrics": metrics,
+        "timing": {"controller_step_median_us": float(np.median(tr.step_us) / 2),
+                   "controller_step_p99_us": float(np.percentile(tr.step_us, 99) / 2)},
+        "fallbacks": int(tr.fallbacks.sum()),
+    }
+    if a.csv:
+        from wmr_sim.store import write_csv
+        write_csv(a.csv, tr)
+    if a.rrd:
+        from wmr_sim.recording import record_trace
+        record_trace(a.rrd, tr, plant if rd.plant_kind == "mujoco" else None,
+                     name=f"{rd.controller}-{rd.plant_kind}")
+    if a.json:
+        print_json(out)
+        return 0
+    print(f"{rd.controller} on the {rd.plant_kind} plant, {rd.get('setpoint.kind')} set point")
+    print("params: " + ", ".join(f"{k}={v}" for k, v in out["params"].items()))
+    from wmr_sim.run import RUN_METRICS, WHEEL_METRICS
+    print(f"{'metric':24} {'left':>12} {'right':>12}")
+    for k in WHEEL_METRICS:
+        print(f"{k:24} {metrics[k + '_left']:12.4g} {metrics[k + '_right']:12.4g}")
+    for k in RUN_METRICS:
+        print(f"{k:24} {metrics[k]:12.4g}")
+    t = out["timing"]
+    print(f"controller step: median {t['controller_step_median_us']:.1f} us, "
+          f"p99 {t['controller_step_p99_us']:.1f} us; QP fallbacks: {out['fallbacks']}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("run", help="one closed-loop run with any tuning, controller or run key")
+    s.add_argument("--plant", choices=["linear", "mujoco"], default=None, help="default mujoco")
+    add_controller_options(s)
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any run key of docs/sweeps.md (plant.kind=linear, gpc.ny=20, model.mass_scale=1.2, "
+                        "plant.mjcf=my_robot.xml, ...); repeatable")
+    s.add_argument("--setpoint", choices=["step", "ramp", "trapezoid"], default=None, help="default step")
+    s.add_argument("--amplitude", type=float, default=None, help="step height [rad] (default 1)")
+    s.add_argument("--slope", type=float, default=None, help="ramp slope [rad/s] (default 1)")
+    s.add_argument("--t0", type=float, default=None, help="time of the set-point change [s] (default 1)")
+    s.add_argument("--duration", type=float, default=None, help="run length [s] (default 4)")
+    s.add_argument("--timestep", type=float, default=None, help="physics timestep [s]")
+    s.add_argument("--actuation", choices=["callback", "native"], default=None,
+                   help="MuJoCo motor model: Python callback (reference, default) or native dcmotor (faster)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--csv", metavar="PATH", help="write the trace as CSV")
+    s.add_argument("--rrd", metavar="PATH", help="write a rerun recording")
+    s.set_defaults(func=cmd_run)

@@ -1,0 +1,28 @@
+"""``wmr-sim table4``: the paper's Table 4 (1 rad step), beside the paper's numbers."""
+from __future__ import annotations
+
+from .common import print_json
+
+__all__ = ["add_parser", "cmd_table4"]
+
+
+def cmd_table4(a) -> int:
+    from experiments.table4 import format_table4, table4
+    names = tuple(n.strip() for n in a.controllers.split(",") if n.strip())
+    res = table4(a.plant, timestep=a.timestep, names=names)
+    if a.json:
+        print_json(res)
+    else:
+        print(format_table4(res))
+    return 0
+
+
+def add_parser(sub) -> None:
+    s = sub.add_parser("table4", help="Table 4: the three controllers on a 1 rad step, beside the paper")
+    s.add_argument("--plant", choices=["linear", "mujoco"], default="linear")
+    s.add_argument("--controllers", default="pid,gpc,lqmpc",
+                   help="comma-separated, PID first (the reference); add lqmpc-mimo for the coupled law or "
+                        "an outside controller as module:Class")
+    s.add_argument("--timestep", type=float, default=None, help="physics timestep [s]")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(func=cmd_table4)

@@ -1,0 +1,20 @@
+"""One run: its definition (dotted run keys), its simulation and its metrics.
+
+Public API
+----------
+``RunDef.from_keys({"controller": "gpc", "gpc.ny": 20, "plant.kind": "linear"})``
+    A checked run definition (:mod:`wmr_sim.run.definition`); the keys are
+    those of :func:`parameters` (:mod:`wmr_sim.run.keys`, listed in ``docs/sweeps.md``).
+``simulate(rundef) -> Trace``
+    The closed loop of that run (:mod:`wmr_sim.run.simulate`).
+``trace_metrics(trace, rundef) -> dict``
+    Its metrics by the names of :data:`METRIC_NAMES`.
+"""
+from .definition import RunDef, canonical_json, run_id, split_pairs
+from .keys import PAPER_STEP, TS, Param, lookup, parameters
+from .simulate import (METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS, build_controllers, build_plant,
+                       controller_params, simulate, trace_metrics, wheel)
+
+__all__ = ["RunDef", "canonical_json", "run_id", "split_pairs", "PAPER_STEP", "TS", "Param", "lookup",
+           "parameters", "METRIC_NAMES", "RUN_METRICS", "SIDES", "WHEEL_METRICS", "build_controllers",
+           "build_plant", "controller_params", "simulate", "trace_metrics", "wheel"]

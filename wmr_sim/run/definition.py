@@ -1,0 +1,225 @@
+"""One run definition: the dotted run keys of a run, checked, with typed views.
+
+Everything that runs a closed loop builds a :class:`RunDef`: ``wmr-sim run``
+(its options and ``--set KEY=VALUE``), Table 4, the figures and studies, sweeps
+(one per expanded run) and checks. :func:`wmr_sim.run.simulate` turns it into
+a :class:`~wmr_sim.loop.Trace` and :func:`wmr_sim.run.trace_metrics` measures
+that trace.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from functools import cached_property
+from types import MappingProxyType
+
+from controllers.registry import CONTROLLER_NAMES
+
+from ..errors import ConfigError
+from .keys import ALIAS_PREFIX, check_value, lookup, parameters, parse_text, tuning_owner
+
+__all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
+
+_PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf")
+_PLANT_ONLY_LINEAR = ("plant.K", "plant.tau", "plant.quantise")
+_ROBOT_GROUPS = ("model", "motor", "friction", "odometer")
+
+
+def canonical_json(config: dict) -> str:
+    """The canonical text of a run configuration (sorted keys; floats round-trip exactly)."""
+    return json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def run_id(config: dict) -> str:
+    """Key of a run: the first 16 hex digits of SHA-256 of its canonical configuration."""
+    return hashlib.sha256(canonical_json(config).encode()).hexdigest()[:16]
+
+
+def check_combination(cfg: dict, source: str) -> None:
+    """Plant-specific keys must match the run's plant kind."""
+    kind = cfg.get("plant.kind", "mujoco")
+    if kind == "linear":
+        bad = [k for k in cfg if k.split(".", 1)[0] in _ROBOT_GROUPS or k in _PLANT_ONLY_MUJOCO]
+        if bad:
+            raise ConfigError(f"{source}: {bad[0]} applies to the MuJoCo plant, but this run has "
+                              f"plant.kind = 'linear' (it takes plant.K, plant.tau, plant.quantise)")
+    else:
+        bad = [k for k in cfg if k in _PLANT_ONLY_LINEAR]
+        if bad:
+            raise ConfigError(f"{source}: {bad[0]} applies to the linear plant, but this run has "
+                              f"plant.kind = {kind!r}")
+
+
+def check_alias(alias: str, ref, where: str) -> str:
+    """Check an outside controller's short name and its ``module:Class`` (imports it)."""
+    from controllers.registry import resolve
+    if not isinstance(alias, str) or not alias or "." in alias or alias in CONTROLLER_NAMES or alias in (
+            "controller", "controllers", "seed", "sample") or alias in {k.split(".", 1)[0] for k in parameters()}:
+        raise ConfigError(f"{where}: controller short name {alias!r}: expected a new name without '.' "
+                          f"(not a built-in controller {list(CONTROLLER_NAMES)} or a key group)")
+    if not isinstance(ref, str) or not ref.strip():
+        raise ConfigError(f"{where}: {alias}: expected \"module:Class\" or an installed controller name, "
+                          f"got {ref!r}")
+    try:
+        resolve(ref)
+    except Exception as exc:
+        raise ConfigError(f"{where}: {alias} = {ref!r}: {' '.join(str(exc).split())}") from None
+    return ref
+
+
+def split_pairs(items, where: str) -> dict:
+    """``["KEY=VALUE", ...]`` (``--set``, ``--param``) to a dict of strings; ConfigError on a malformed item."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"{where}: expected NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        k = k.strip()
+        if not k:
+            raise ConfigError(f"{where}: expected NAME=VALUE with a name, got {item!r}")
+        out[k] = v.strip()
+    return out
+
+
+@dataclass(frozen=True)
+class RunDef:
+    """A checked run: its dotted run keys (``config``) and typed views of them.
+
+    Build it with :meth:`from_keys`; ``config`` holds only what the run sets
+    (every other key takes its default from :func:`wmr_sim.run.keys.parameters`)
+    plus ``controller`` and, for an outside controller's short name,
+    ``controllers.<name> = "module:Class"``. Two equal configs are the same run
+    (:attr:`run_id`), whatever built them.
+    """
+
+    config: MappingProxyType
+
+    # -- construction ----------------------------------------------------------------------------
+    @classmethod
+    def from_keys(cls, keys: dict | None = None, *, aliases: dict | None = None, where: str = "run",
+                  text: bool = False, checked: bool = False) -> "RunDef":
+        """A run from dotted keys (typed values, or strings with ``text=True`` as from ``--set``).
+
+        ``aliases`` maps outside controllers' short names to ``module:Class``.
+        ``checked=True`` skips the checks (the keys come from an already
+        validated spec). Raises :class:`~wmr_sim.errors.ConfigError` naming the key.
+        """
+        keys = dict(keys or {})
+        aliases = dict(aliases or {})
+        for k in [k for k in keys if k.startswith(ALIAS_PREFIX)]:
+            aliases[k[len(ALIAS_PREFIX):]] = keys.pop(k)
+        if checked:
+            cfg = keys
+        else:
+            for a, ref in aliases.items():
+                check_alias(a, ref, where)
+            cfg = {}
+            ctrl = keys.pop("controller", parameters()["controller"].default)
+            cfg["controller"] = cls._check_controller(ctrl, aliases, where)
+            for path, v in keys.items():
+                w = f"{where}: {path}"
+                p = lookup(path, w, aliases)
+                cfg[path] = parse_text(p, v, w) if text and isinstance(v, str) else check_value(p, v, w)
+        name = cfg.get("controller", parameters()["controller"].default)
+        if name in aliases:
+            cfg[ALIAS_PREFIX + name] = aliases[name]
+        if not checked:
+            names = list(CONTROLLER_NAMES) + list(aliases) + ([name] if ":" in name else [])
+            for path in cfg:
+                owner = tuning_owner(path, names)
+                if owner is not None and owner != name:
+                    raise ConfigError(f"{where}: {path} is a tuning of {owner!r}, but this run's controller is "
+                                      f"{name!r}")
+            check_combination(cfg, where)
+            cfg = {k: cfg[k] for k in sorted(cfg)}
+        rd = cls(MappingProxyType(cfg))
+        if not checked:
+            try:
+                rd.reference()
+            except ConfigError as exc:
+                raise ConfigError(f"{where}: set point: {exc}") from None
+        return rd
+
+    @staticmethod
+    def _check_controller(name, aliases: dict, where: str) -> str:
+        if isinstance(name, str) and (name in CONTROLLER_NAMES or name in aliases):
+            return name
+        if isinstance(name, str) and name.strip():
+            from controllers.registry import resolve
+            try:
+                resolve(name)               # an installed entry point or module:Class
+            except Exception as exc:
+                msg = " ".join(str(exc).split())
+                raise ConfigError(f"{where}: {msg if msg.startswith('controller') else 'controller: ' + msg}") from None
+            return name
+        raise ConfigError(f"{where}: controller: expected one of {list(CONTROLLER_NAMES) + sorted(aliases)} "
+                          f"or 'module:Class', got {name!r}")
+
+    def replace(self, **keys) -> "RunDef":
+        """A copy with some keys changed (dotted names with '__' for '.': ``plant__kind="linear"``)."""
+        cfg = dict(self.config)
+        cfg.update({k.replace("__", "."): v for k, v in keys.items()})
+        return RunDef.from_keys(cfg)
+
+    def with_keys(self, keys: dict) -> "RunDef":
+        """A copy with the dotted ``keys`` set (checked)."""
+        cfg = dict(self.config)
+        cfg.update(keys)
+        return RunDef.from_keys(cfg)
+
+    # -- typed views -----------------------------------------------------------------------------
+    def get(self, path: str):
+        """The value of ``path``, or its default."""
+        if path in self.config:
+            return self.config[path]
+        return parameters()[path].default
+
+    @property
+    def controller(self) -> str:
+        """The controller's name as the run gives it (built in, short name, entry point or module:Class)."""
+        return self.config.get("controller", parameters()["controller"].default)
+
+    @property
+    def controller_ref(self) -> str:
+        """What :func:`controllers.build` resolves: the name, or the ``module:Class`` of a short name."""
+        return self.config.get(ALIAS_PREFIX + self.controller, self.controller)
+
+    @cached_property
+    def tuning(self) -> dict:
+        """The controller's tuning keys set by the run, without the ``<controller>.`` prefix."""
+        pre = self.controller + "."
+        return {k[len(pre):]: v for k, v in self.config.items() if k.startswith(pre)}
+
+    @property
+    def plant_kind(self) -> str:
+        return self.get("plant.kind")
+
+    @cached_property
+    def plant_config(self) -> dict:
+        """The keys that make the plant (plant, model and robot values)."""
+        return {k: v for k, v in self.config.items()
+                if k.startswith(("plant.", "model.", "motor.", "friction.", "odometer."))}
+
+    @cached_property
+    def model_edits(self) -> dict:
+        return {k.split(".", 1)[1]: v for k, v in self.config.items() if k.startswith("model.")}
+
+    @property
+    def t0(self) -> float:
+        return self.get("setpoint.t0")
+
+    @cached_property
+    def run_id(self) -> str:
+        return run_id(dict(self.config))
+
+    def canonical(self) -> str:
+        return canonical_json(dict(self.config))
+
+    def reference(self):
+        """The (N, 2) wheel set points [rad] at t_k = k Ts."""
+        from .simulate import reference
+        return reference(self)
+
+    def __repr__(self) -> str:
+        return f"RunDef({self.canonical()})"

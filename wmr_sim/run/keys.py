@@ -1,0 +1,320 @@
+"""The run keys: every value a run can set, by dotted path, with its kind, default, unit and check.
+
+This table is the schema of a run definition (:class:`wmr_sim.run.RunDef`),
+of sweep specs (``[base]``, ``[grid]``, ``[random]``), of check specs and of
+``wmr-sim run --set KEY=VALUE``; ``docs/sweeps.md`` lists it for users.
+
+Paths: ``controller``, ``<controller>.<tuning>`` (``gpc.lam``; an outside
+controller's name likewise), ``controllers.<alias>`` (the ``module:Class`` of
+an outside controller's short name), ``setpoint.*``, ``plant.*``,
+``loop.friction_ff``, ``seed``, ``sample``, model edits applied through
+MuJoCo's :class:`mujoco.MjSpec` (``model.*``) and the robot constants of
+:mod:`wmr_sim.params` (``motor.*``, ``friction.*``, ``odometer.*``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+from controllers.registry import CONTROLLER_NAMES
+
+from ..errors import ConfigError
+from ..setpoints import PAPER_STEP, TS
+
+__all__ = ["Param", "parameters", "lookup", "check_value", "parse_text", "model_param", "model_nominals",
+           "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY", "CONTROLLER_NAMES", "SETPOINT_KINDS", "PLANT_KINDS",
+           "ACTUATIONS", "PAPER_STEP", "TS", "tuning_owner", "controller_param", "ALIAS_PREFIX"]
+
+SETPOINT_KINDS = ("step", "ramp", "trapezoid")
+PLANT_KINDS = ("mujoco", "linear")
+ACTUATIONS = ("callback", "native")
+#: Table 2's nominal vertical tyre force [N] and g [m/s^2]: MuJoCo's direct solref is per unit
+#: of the mass that load represents (robot_mjcf/wmr.xml, class "tyre").
+TYRE_NOMINAL_LOAD_N = 10.0
+GRAVITY = 9.81
+#: ``controllers.<alias> = "module:Class"``: an outside controller's short name.
+ALIAS_PREFIX = "controllers."
+
+
+@dataclass(frozen=True)
+class Param:
+    """One run key.
+
+    Attributes
+    ----------
+    path : dotted name (``"gpc.lam"``)
+    kind : "real", "int", "bool", "choice", "real_or_none", "path_or_none", "any"
+    default : value used when a run does not set it (None: the component's own default)
+    unit, doc : for the documentation and error messages
+    choices : allowed values of a "choice"
+    group : "controller", "tuning", "setpoint", "plant", "loop", "seed", "model", "robot"
+    nominal : value a ``relative = true`` draw multiplies (None: not allowed)
+    """
+
+    path: str
+    kind: str
+    default: Any = None
+    unit: str = ""
+    doc: str = ""
+    choices: tuple = ()
+    group: str = ""
+    nominal: float | None = None
+
+    def expected(self) -> str:
+        return {"real": "a finite number", "int": "an integer", "bool": "true or false",
+                "choice": f"one of {list(self.choices)}",
+                "real_or_none": "a finite number or \"none\"",
+                "path_or_none": "a file path (string) or \"none\"",
+                "str": "a string",
+                "any": "a number, true/false or a string"}[self.kind]
+
+
+#: MJCF variations applied through MjSpec (name -> unit, doc). Nominal values are read from the model.
+MODEL_PARAMS = {
+    "mass_scale": ("-", "factor on the mass and inertia of every body (same shape, denser)"),
+    "frame_mass": ("kg", "frame mass, inertia scaled with it (Table 1: 2.3)"),
+    "motor_mass": ("kg", "mass of each motor, inertia scaled with it (Table 1: 0.37)"),
+    "wheel_mass": ("kg", "mass of each driven wheel, inertia scaled with it (Table 1: 0.136)"),
+    "tyre_friction": ("-", "Coulomb friction coefficient of both tyres (Table 2: dynamic 0.8)"),
+    "tyre_stiffness": ("N/m", "vertical tyre stiffness (Table 2: 1e5), solref[0] = -k / (10 N / g)"),
+    "tyre_damping": ("N s/m", "vertical tyre damping, solref[1] = -c / (10 N / g) (model: critical)"),
+    "caster_friction": ("-", "friction coefficient of the steel-ball caster"),
+    "armature": ("kg m^2", "reflected rotor inertia on each wheel joint (model README, 'Armature')"),
+}
+
+
+@lru_cache(maxsize=1)
+def model_nominals() -> dict:
+    """Nominal values of :data:`MODEL_PARAMS`, read from the MJCF (the one home of geometry and inertia)."""
+    from ..model import load_spec as _load
+    s = _load()
+    m_n = TYRE_NOMINAL_LOAD_N / GRAVITY
+    tyre = s.geom("left_tyre")
+    return {
+        "mass_scale": 1.0,
+        "frame_mass": float(s.body("frame").mass),
+        "motor_mass": float(s.body("left_motor").mass),
+        "wheel_mass": float(s.body("left_wheel").mass),
+        "tyre_friction": float(tyre.friction[0]),
+        "tyre_stiffness": float(-tyre.solref[0] * m_n) if tyre.solref[0] < 0 else float("nan"),
+        "tyre_damping": float(-tyre.solref[1] * m_n) if tyre.solref[1] < 0 else float("nan"),
+        "caster_friction": float(s.geom("caster_ball").friction[0]),
+        "armature": float(s.joint("left_wheel").armature),
+    }
+
+
+def _robot_params() -> dict[str, Param]:
+    from ..params import DEFAULT
+    out = {}
+    for group in ("motor", "friction", "odometer"):
+        obj = getattr(DEFAULT, group)
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            kind = "bool" if isinstance(v, bool) else "int" if isinstance(v, int) else "real"
+            out[f"{group}.{f.name}"] = Param(f"{group}.{f.name}", kind, v, group="robot",
+                                            doc=f"RobotParams.{group}.{f.name} (wmr_sim.params)",
+                                            nominal=float(v) if kind == "real" else None)
+    return out
+
+
+def _tuning_param(name: str, k: str, kind: str, d, choices=None) -> Param:
+    from controllers.qp import SOLVERS
+    path = f"{name}.{k}"
+    if kind == "solver":
+        return Param(path, "choice", d, choices=tuple(SOLVERS), group="tuning")
+    if kind == "choice":
+        return Param(path, "choice", d, choices=tuple(choices or ()), group="tuning")
+    if kind == "str":
+        return Param(path, "str", d, group="tuning")
+    nominal = float(d) if kind == "real" and isinstance(d, (int, float)) and not isinstance(d, bool) else None
+    return Param(path, kind, d, group="tuning", nominal=nominal, doc=f"{name} tuning")
+
+
+@lru_cache(maxsize=1)
+def parameters() -> dict[str, Param]:
+    """Every built-in run key, by dotted path (outside controllers' tunings: :func:`controller_param`)."""
+    import controllers
+    P = {}
+
+    def add(p: Param):
+        P[p.path] = p
+
+    add(Param("controller", "choice", "gpc", choices=CONTROLLER_NAMES, group="controller",
+              doc="controller of both wheels (or an outside controller: docs/controllers.md)"))
+    for name in CONTROLLER_NAMES:
+        dflt = controllers.defaults(name)
+        choices = controllers.registry.param_choices(name)
+        for k, kind in controllers.registry.param_kinds(name).items():
+            add(_tuning_param(name, k, kind, dflt.get(k), choices.get(k)))
+    add(Param("setpoint.kind", "choice", "step", choices=SETPOINT_KINDS, group="setpoint"))
+    add(Param("setpoint.amplitude", "real", PAPER_STEP["amplitude"], "rad",
+              "step height; trapezoid distance; ramp cap (if set)", group="setpoint", nominal=1.0))
+    add(Param("setpoint.slope", "real", 1.0, "rad/s", "ramp slope", group="setpoint", nominal=1.0))
+    add(Param("setpoint.v_max", "real", 2.0, "rad/s", "trapezoid cruise speed", group="setpoint", nominal=2.0))
+    add(Param("setpoint.a_max", "real", 5.0, "rad/s^2", "trapezoid acceleration", group="setpoint", nominal=5.0))
+    add(Param("setpoint.t0", "real", PAPER_STEP["t0"], "s", "time of the set-point change", group="setpoint",
+              nominal=1.0))
+    add(Param("setpoint.duration", "real", PAPER_STEP["duration"], "s", "run length", group="setpoint",
+              nominal=4.0))
+    add(Param("setpoint.right_scale", "real", 1.0, "-",
+              "right wheel set point = right_scale * left (-1: turn in place)", group="setpoint"))
+    add(Param("plant.kind", "choice", "mujoco", choices=PLANT_KINDS, group="plant"))
+    add(Param("plant.actuation", "choice", "callback", choices=ACTUATIONS, group="plant",
+              doc="MuJoCo motor model: Python callback (reference) or native dcmotor"))
+    add(Param("plant.timestep", "real_or_none", None, "s", "physics timestep (none: the file's 1 ms)",
+              group="plant"))
+    add(Param("plant.settle", "real", 0.5, "s", "settling time at rest after loading", group="plant"))
+    add(Param("plant.mjcf", "path_or_none", None, "", "a robot MJCF file with the named elements of "
+              "robot_mjcf/README.md (none: the shipped robot_mjcf/scene.xml)", group="plant"))
+    add(Param("plant.K", "real", None, "rad/s/V", "linear plant gain (default 1.715, Eq. 5)", group="plant"))
+    add(Param("plant.tau", "real", None, "s", "linear plant time constant (default 0.09, Eq. 5)", group="plant"))
+    add(Param("plant.quantise", "bool", False, "", "linear plant: quantise to odometer counts", group="plant"))
+    add(Param("loop.friction_ff", "real", None, "V",
+              "friction feedforward of the controller (default: the nominal 0.66 V on MuJoCo, 0 on linear; "
+              "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop"))
+    add(Param("seed", "int", 0, "", "seed of the run's odometer noise", group="seed"))
+    add(Param("sample", "int", 0, "", "index of the random draw (set by a spec's [random] table)", group="seed"))
+    for k, (unit, doc) in MODEL_PARAMS.items():    # nominal values: model_param() reads them from the MJCF
+        add(Param(f"model.{k}", "real", None, unit, doc, group="model"))
+    P.update(_robot_params())
+    return P
+
+
+def model_param(path: str) -> Param:
+    """The Param of ``model.*`` with its nominal value filled in from the MJCF (read lazily)."""
+    p = parameters()[path]
+    return dataclasses.replace(p, nominal=model_nominals()[path.split(".", 1)[1]])
+
+
+# -- values -----------------------------------------------------------------------------------------
+def _tname(v) -> str:
+    return type(v).__name__
+
+
+def check_value(p: Param, v, where: str):
+    """Canonical typed value of ``v`` for parameter ``p`` or ConfigError naming ``where``."""
+    bad = ConfigError(f"{where}: expected {p.expected()}, got {v!r} ({_tname(v)})")
+    if p.kind == "real":
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise bad
+        return float(v)
+    if p.kind == "real_or_none":
+        if isinstance(v, str) and v.strip().lower() == "none":
+            return None
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise bad
+        return float(v)
+    if p.kind == "path_or_none":
+        if not isinstance(v, str) or not v.strip():
+            raise bad
+        return None if v.strip().lower() == "none" else v
+    if p.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise bad
+        return int(v)
+    if p.kind == "bool":
+        if not isinstance(v, bool):
+            raise bad
+        return v
+    if p.kind == "choice":
+        if not isinstance(v, str) or v not in p.choices:
+            raise bad
+        return v
+    if p.kind == "str":
+        if not isinstance(v, str):
+            raise bad
+        return v
+    if p.kind == "any":
+        if isinstance(v, float) and not math.isfinite(v):
+            raise bad
+        if not isinstance(v, (bool, int, float, str)):
+            raise bad
+        return v
+    raise AssertionError(p.kind)
+
+
+def parse_text(p: Param, text: str, where: str):
+    """Typed value of ``text`` (from ``--set KEY=VALUE``) for parameter ``p``; ConfigError otherwise."""
+    from controllers.registry import infer_value
+    s = text.strip()
+    if p.kind in ("choice", "str", "path_or_none"):
+        return check_value(p, s, where)
+    if p.kind == "real_or_none" and s.lower() == "none":
+        return None
+    if p.kind in ("real", "real_or_none"):
+        try:
+            v = float(s)
+        except ValueError:
+            v = s
+        return check_value(p, v, where)
+    if p.kind == "bool" and s.lower() in ("true", "false"):
+        return s.lower() == "true"
+    return check_value(p, infer_value(s), where)
+
+
+def tuning_owner(path: str, names) -> str | None:
+    """The controller among ``names`` whose tuning ``path`` is (``"gpc"`` for ``"gpc.lam"``), else None."""
+    best = None
+    for n in names:
+        if path.startswith(n + ".") and (best is None or len(n) > len(best)):
+            best = n
+    return best
+
+
+@lru_cache(maxsize=256)
+def controller_param(name: str, ref: str, key: str) -> Param:
+    """The Param of tuning ``key`` of controller ``name`` (class ``ref``: itself, an entry point or module:Class)."""
+    import controllers
+    from controllers.registry import _accepted_names, resolve
+    cls = resolve(ref)
+    kinds = controllers.registry.param_kinds(ref)
+    dflt = controllers.defaults(ref)
+    if kinds is None:
+        names = _accepted_names(cls)
+        if names is not None and key not in names:
+            raise ConfigError(f"unknown {name} parameter {key!r}; expected one of {sorted(names)}")
+        return Param(f"{name}.{key}", "any", dflt.get(key), group="tuning", doc=f"{name} tuning")
+    if key not in kinds:
+        raise ConfigError(f"unknown {name} parameter {key!r}; expected one of {sorted(kinds)}")
+    return _tuning_param(name, key, kinds[key], dflt.get(key), controllers.registry.param_choices(ref).get(key))
+
+
+def lookup(path: str, where: str, aliases: dict | None = None) -> Param:
+    """The Param at ``path``; ConfigError listing the allowed names otherwise.
+
+    ``aliases`` maps outside controllers' short names to their ``module:Class``;
+    a controller named ``module:Class`` directly is recognised by its ``:``.
+    """
+    P = parameters()
+    aliases = aliases or {}
+    if path in P:
+        return model_param(path) if path.startswith("model.") else P[path]
+    owner = tuning_owner(path, list(CONTROLLER_NAMES) + list(aliases))
+    if owner is None and ":" in path.split(".", 1)[0] + path:
+        # module:Class.param: the controller part is everything before the last dot after the ':'
+        head, _, key = path.rpartition(".")
+        if ":" in head:
+            owner = head
+    if owner is not None:
+        key = path[len(owner) + 1:]
+        if owner in CONTROLLER_NAMES:
+            allowed = sorted(k.split(".", 1)[1] for k in P if k.startswith(owner + "."))
+            raise ConfigError(f"{where}: unknown {owner} parameter {key!r}; expected one of {allowed}")
+        try:
+            return controller_param(owner, aliases.get(owner, owner), key)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+    head = path.split(".", 1)[0]
+    groups = sorted({k.split(".", 1)[0] for k in P if "." in k})
+    if "." in path and head in groups:
+        allowed = sorted(k for k in P if k.startswith(head + "."))
+        raise ConfigError(f"{where}: unknown parameter {path!r}; expected one of {allowed}")
+    if head not in groups and "." in path:
+        raise ConfigError(f"{where}: unknown parameter group {head!r}; expected one of "
+                          f"{sorted(set(groups) | {'controller', 'seed'})} (or a controller name "
+                          f"{list(CONTROLLER_NAMES) + sorted(aliases)} for its tuning)")
+    raise ConfigError(f"{where}: unknown parameter {path!r}; expected 'controller', 'seed' or a dotted "
+                      f"name in the groups {groups}")

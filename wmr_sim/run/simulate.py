@@ -1,0 +1,252 @@
+"""Simulate one run definition and measure its trace: the one way through.
+
+``simulate(rundef) -> Trace`` builds the plant (MuJoCo robot with its model
+edits and robot constants, or the linear G(s) of Eq. 5), the controllers (built
+in, plug-in or ``module:Class``), the set point, and runs the closed loop of
+:func:`wmr_sim.loop.run_closed_loop` at Ts = 0.01 s. ``trace_metrics(trace,
+rundef)`` gives the metrics every command reports (sweep rows, ``run --json``,
+checks, Table 4), by the names documented in ``docs/sweeps.md``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import InputError, WmrSimError
+from .keys import GRAVITY, TYRE_NOMINAL_LOAD_N
+
+__all__ = ["simulate", "trace_metrics", "build_plant", "build_controllers", "reference", "make_edit",
+           "robot_params", "friction_ff", "WHEEL_METRICS", "RUN_METRICS", "METRIC_NAMES", "SIDES"]
+
+SIDES = ("left", "right")
+#: Per-wheel metrics (``<name>_left``, ``<name>_right``); a check may name them without the suffix.
+WHEEL_METRICS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
+                 "final_error_rad", "rms_error_rad", "electrical_energy_j", "slip_rad",
+                 "final_error_counts", "peak_terminal_voltage_v", "peak_slip_rad")
+#: Per-run metrics.
+RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad")
+METRIC_NAMES = tuple(f"{m}_{s}" for m in WHEEL_METRICS for s in SIDES) + RUN_METRICS
+_STEP_METRICS = WHEEL_METRICS[:6]
+
+
+# -- model variants ---------------------------------------------------------------------------------
+def _set_mass(body, mass: float) -> None:
+    """Set a body's mass, scaling its (explicit) inertia with it: same shape, other density."""
+    old = float(body.mass)
+    body.explicitinertial = True
+    if old > 0:
+        body.inertia = np.asarray(body.inertia) * (mass / old)
+    body.mass = mass
+
+
+def _set_friction(geom, mu: float) -> None:
+    f = np.array(geom.friction, dtype=float)
+    f[0] = mu
+    geom.friction = f
+
+
+def make_edit(model: dict):
+    """``edit(spec)`` applying the ``model.*`` values of a run to a :class:`mujoco.MjSpec`.
+
+    Absolute masses first, then ``mass_scale`` on every body. Tyre stiffness and
+    damping go to the direct-format solref per unit of the nominal load's mass
+    (10 N / g), as in ``robot_mjcf/wmr.xml``.
+    """
+    if not model:
+        return None
+    model = dict(model)
+
+    def edit(spec):
+        for key, bodies in (("frame_mass", ("frame",)), ("motor_mass", ("left_motor", "right_motor")),
+                            ("wheel_mass", ("left_wheel", "right_wheel"))):
+            if key in model:
+                for b in bodies:
+                    _set_mass(spec.body(b), model[key])
+        if "mass_scale" in model:
+            f = model["mass_scale"]
+            for b in spec.bodies:
+                if b.name != "world" and b.mass > 0:
+                    _set_mass(b, float(b.mass) * f)
+        for g in ("left_tyre", "right_tyre"):
+            if "tyre_friction" in model:
+                _set_friction(spec.geom(g), model["tyre_friction"])
+            if "tyre_stiffness" in model or "tyre_damping" in model:
+                geom = spec.geom(g)
+                sr = np.array(geom.solref, dtype=float)
+                m_n = TYRE_NOMINAL_LOAD_N / GRAVITY
+                if "tyre_stiffness" in model:
+                    sr[0] = -model["tyre_stiffness"] / m_n
+                if "tyre_damping" in model:
+                    sr[1] = -model["tyre_damping"] / m_n
+                geom.solref = sr
+        if "caster_friction" in model:
+            _set_friction(spec.geom("caster_ball"), model["caster_friction"])
+        if "armature" in model:
+            for j in ("left_wheel", "right_wheel"):
+                spec.joint(j).armature = model["armature"]
+
+    return edit
+
+
+def robot_params(rd):
+    """The :class:`~wmr_sim.params.RobotParams` of a run (``motor.*``, ``friction.*``, ``odometer.*``)."""
+    from dataclasses import replace
+
+    from ..params import DEFAULT
+    groups = {}
+    for g in ("motor", "friction", "odometer"):
+        kw = {k.split(".", 1)[1]: v for k, v in rd.config.items() if k.startswith(g + ".")}
+        if kw:
+            groups[g] = replace(getattr(DEFAULT, g), **kw)
+    return DEFAULT.with_(**groups) if groups else DEFAULT
+
+
+def is_noisy(rd) -> bool:
+    """Whether the run's plant draws odometer noise (then it is built anew for each run, seeded)."""
+    return rd.plant_kind == "mujoco" and robot_params(rd).odometer.noise_std_counts > 0
+
+
+def build_plant(rd):
+    """A new plant for the run definition ``rd``."""
+    from ..plants import LinearPlant, MujocoPlant
+    cfg = rd.config
+    if rd.plant_kind == "linear":
+        kw = {k: cfg[f"plant.{k}"] for k in ("K", "tau", "quantise") if f"plant.{k}" in cfg}
+        return LinearPlant(**kw)
+    params = robot_params(rd)
+    rng = None
+    if params.odometer.noise_std_counts > 0:
+        rng = np.random.default_rng([int(rd.get("seed")), int(rd.get("sample"))])
+    return MujocoPlant(params, timestep=rd.get("plant.timestep"), actuation=rd.get("plant.actuation"),
+                       path=rd.get("plant.mjcf"), edit=make_edit(rd.model_edits), rng=rng,
+                       settle=rd.get("plant.settle"))
+
+
+def build_controllers(rd):
+    """What :func:`~wmr_sim.loop.run_closed_loop` takes for the run's controller and tuning."""
+    import controllers
+    return controllers.build_loop(rd.controller_ref, rd.tuning)
+
+
+def reference(rd) -> np.ndarray:
+    """The (N, 2) wheel set points of a run definition."""
+    from .. import setpoints
+    kind = rd.get("setpoint.kind")
+    t0, dur = rd.get("setpoint.t0"), rd.get("setpoint.duration")
+    if kind == "step":
+        r = setpoints.step(rd.get("setpoint.amplitude"), t0, dur)
+    elif kind == "ramp":
+        r = setpoints.ramp(rd.get("setpoint.slope"), t0, dur, amplitude=rd.config.get("setpoint.amplitude"))
+    else:
+        r = setpoints.trapezoid(rd.get("setpoint.amplitude"), rd.get("setpoint.v_max"),
+                                rd.get("setpoint.a_max"), t0, dur)
+    return np.column_stack([r, rd.get("setpoint.right_scale") * r])
+
+
+def friction_ff(rd, plant) -> float:
+    """The controller's friction feedforward [V]: ``loop.friction_ff``, else the nominal 0.66 V on MuJoCo.
+
+    The default does not follow ``friction.compensation_v`` (the plant's true
+    friction): the controller compensates what the paper measured.
+    """
+    ff = rd.config.get("loop.friction_ff")
+    if ff is None:
+        from ..params import DEFAULT
+        ff = DEFAULT.friction.compensation_v if plant.name == "mujoco" else 0.0
+    return ff
+
+
+def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies: bool = False,
+             disturbance=None):
+    """Run the closed loop of ``rd`` and return its :class:`~wmr_sim.loop.Trace`.
+
+    Parameters
+    ----------
+    rd : RunDef
+    plant, controllers : optional
+        Already built for this run (a study or a worker reuses them; both are reset first).
+    reference : array_like (N, 2), optional
+        A set point the run keys cannot express (a manoeuvre, a path); default ``rd.reference()``.
+    record_bodies : bool
+        Record every body's pose (3D replays).
+    disturbance : array_like (N, 2), optional
+        External wheel torques [N m] (MuJoCo).
+
+    Raises
+    ------
+    ConfigError, TuningError, SimulationDiverged, InputError, ControllerError
+        Each one line naming the controller or key at fault.
+    """
+    from controllers.errors import ControllerError
+    from controllers.registry import is_builtin
+
+    from ..loop import run_closed_loop
+    plant = build_plant(rd) if plant is None else plant
+    ctrls = build_controllers(rd) if controllers is None else controllers
+    ref = rd.reference() if reference is None else reference
+    try:
+        tr = run_closed_loop(plant, ctrls, ref, friction_ff=friction_ff(rd, plant), record_bodies=record_bodies,
+                             disturbance=disturbance)
+    except InputError as exc:
+        raise InputError(f"controller {rd.controller!r}: {exc}") from None
+    except (WmrSimError, ControllerError):
+        raise
+    except Exception as exc:
+        if is_builtin(rd.controller_ref):
+            raise
+        # Outside code raised inside the loop: say whose it is, in one line.
+        raise ControllerError(f"controller {rd.controller!r}: {type(exc).__name__} during the run: "
+                              f"{' '.join(str(exc).split())}") from None
+    tr.meta["count_rad"] = float(plant.count_rad)
+    return tr
+
+
+def _first(c):
+    return c if getattr(c, "mimo", False) else c[0]
+
+
+def controller_params(ctrls) -> dict:
+    """The effective tuning of a built loop (its first controller's ``params``, {} if it has none)."""
+    p = getattr(_first(ctrls), "params", None)
+    return dict(p) if isinstance(p, dict) else {}
+
+
+def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
+    """Every metric of one run (:data:`METRIC_NAMES`), flat, from its trace.
+
+    Per wheel: the step-response metrics of :func:`wmr_sim.metrics.step_metrics`
+    (from ``setpoint.t0``; nan where a set point has no step), RMS tracking
+    error, electrical energy (integral U i dt, nan on the linear plant), slip
+    (true wheel angle - odometer estimate) at the end and its peak, final error
+    in odometer counts (nan when the output is not quantised), peak terminal
+    voltage. Per run: QP fallbacks and the final pose.
+    """
+    from ..metrics import step_metrics
+    t0 = rd.t0 if hasattr(rd, "t0") else float(rd)
+    cr = tr.meta.get("count_rad", 0.0) if count_rad is None else count_rad
+    out = {}
+    for j, side in enumerate(SIDES):
+        try:
+            m = step_metrics(tr.t, tr.ref[:, j], tr.y[:, j], tr.u[:, j], t0)
+        except (ValueError, ZeroDivisionError):
+            m = {}
+        for k in _STEP_METRICS:
+            out[f"{k}_{side}"] = float(m.get(k, math.nan))
+        e = tr.ref[:, j] - tr.y[:, j]
+        out[f"rms_error_rad_{side}"] = float(np.sqrt(np.mean(e * e)))
+        out[f"electrical_energy_j_{side}"] = float(tr.energy[-1, j])
+        out[f"slip_rad_{side}"] = float(tr.theta[-1, j] - tr.y[-1, j])
+        out[f"final_error_counts_{side}"] = (float(abs(tr.ref[-1, j] - tr.y[-1, j]) / cr) if cr
+                                             else math.nan)
+        out[f"peak_terminal_voltage_v_{side}"] = float(np.max(np.abs(tr.voltage[:, j])))
+        out[f"peak_slip_rad_{side}"] = float(np.max(np.abs(tr.theta[:, j] - tr.y[:, j])))
+    out["fallbacks"] = int(np.sum(tr.fallbacks))
+    out["final_x_m"], out["final_y_m"], out["final_yaw_rad"] = (float(v) for v in tr.pose[-1])
+    return out
+
+
+def wheel(metrics: dict, side: str = "left") -> dict:
+    """The per-wheel metrics of one wheel without their suffix (``rise_time_s`` of ``rise_time_s_left``)."""
+    suf = "_" + side
+    return {k[:-len(suf)]: v for k, v in metrics.items() if k.endswith(suf)}
