@@ -1,9 +1,17 @@
 """CI step-response checks: the 1 rad step of each controller on the MuJoCo robot (issue 4 bands).
 
-Select alone with ``pytest -m step_response``. References: the paper's Table 4
+Select alone with ``pytest -m step_response``. The per-run gates are the shipped
+check spec ``experiments/checks/paper.toml``, run here through ``wmr-sim check``
+as a user's CI would; the comparisons across runs (input benefit against the
+PID, MuJoCo against the linear plant) stay here. References: the paper's Table 4
 (typed here) and the linear plant's response (paper: "almost identical").
 """
 from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 
@@ -20,19 +28,44 @@ def table():
     return table4("mujoco")
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
-def test_rise_time_within_008_s_of_the_paper(table, name):
-    assert abs(table["rows"][name]["rise_time_s"] - PAPER[name][0]) <= 0.08
+CHECKS = Path(__file__).resolve().parents[1] / "experiments" / "checks"
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
-def test_overshoot_at_most_2_percent(table, name):
-    assert table["rows"][name]["overshoot_pct"] <= 2.0
+def test_paper_check_spec_passes_through_wmr_sim_check(tmp_path):
+    """The shipped gates (experiments/checks/paper.toml: issue 4's bands on MuJoCo, issue 3's on the
+    linear plant, a mass-robustness population) through the console script, as a user's CI runs them."""
+    exe = Path(sys.executable).with_name("wmr-sim")
+    junit = tmp_path / "paper.xml"
+    p = subprocess.run([str(exe), "check", str(CHECKS / "paper.toml"), "--junit", str(junit), "--workers", "2"],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr
+    cases = ET.parse(junit).getroot().findall("testcase")
+    names = [c.get("name") for c in cases]
+    assert {"pid_mujoco", "gpc_mujoco", "lqmpc_mujoco", "pid_linear", "gpc_linear", "lqmpc_linear"} <= set(names)
+    assert all(c.find("failure") is None for c in cases)
+    assert p.stdout.split()[::2] == ["PASS"] * len(names)
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
-def test_max_input_within_20_percent(table, name):
-    assert abs(table["rows"][name]["max_abs_input_v"] / PAPER[name][1] - 1) <= 0.20
+def test_paper_bands_in_the_check_spec_are_the_papers():
+    """The bands typed in paper.toml are Table 4's values +- the issue's tolerances (so a typo cannot hide)."""
+    import tomllib
+    doc = tomllib.loads((CHECKS / "paper.toml").read_text())["check"]
+    for name, (rise, umax, _) in PAPER.items():
+        mj, lin = doc[f"{name}_mujoco"]["expect"], doc[f"{name}_linear"]["expect"]
+        assert mj["rise_time_s"] == pytest.approx({"min": rise - 0.08, "max": rise + 0.08})
+        assert mj["max_abs_input_v"] == pytest.approx({"min": 0.8 * umax, "max": 1.2 * umax})
+        assert mj["overshoot_pct"] == {"max": 2.0}
+        assert lin["rise_time_s"] == pytest.approx({"min": rise - 0.05, "max": rise + 0.05})
+        assert lin["max_abs_input_v"] == pytest.approx({"min": 0.9 * umax, "max": 1.1 * umax})
+        assert lin["overshoot_pct"] == {"max": 1.0}
+
+
+@pytest.mark.xfail(strict=True, reason="the paper's PID (tau_i = 1.24 s) is still 5.0 counts short at t = 4 s on "
+                                       "the linear model too: its integral tail after the anti-windup phase, "
+                                       "not the robot")
+def test_pid_final_error_at_most_2_counts(capsys):
+    from experiments.cli import main
+    assert main(["check", str(CHECKS / "paper_pid_final_error.toml"), "--executor", "inline"]) == 0
 
 
 @pytest.mark.parametrize("name", ["gpc", "lqmpc"])
@@ -43,15 +76,6 @@ def test_input_benefit_within_8_points(table, name):
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_mujoco_and_linear_outputs_almost_identical(table, name):
     assert table["rows"][name]["rms_vs_linear_rad"] <= 0.03
-
-
-@pytest.mark.parametrize("name", [
-    pytest.param("pid", marks=pytest.mark.xfail(
-        strict=True, reason="the paper's PID (tau_i = 1.24 s) is still 5.0 counts short at t = 4 s on the "
-                            "linear model too: its integral tail after the anti-windup phase, not the robot")),
-    "gpc", "lqmpc"])
-def test_final_error_at_most_2_counts(table, name):
-    assert table["rows"][name]["final_error_counts"] <= 2.0
 
 
 def test_both_wheels_agree_on_a_straight_step(table):

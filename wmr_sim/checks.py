@@ -228,7 +228,8 @@ def evaluate(check: Check, rows: dict, baseline: dict | None = None, rtol: float
                                         f"bound {side} {bound:g}")
                         continue
                     v = _stat(vals, e.quantile, side)
-                    values[f"{col}:{side}"] = v
+                    # the value gated: the run's own, or the population's quantile (or worst run)
+                    values[f"{col}:{side}" if check.population else col] = v
                     bad = v > bound if side == "max" else v < bound
                     if bad:
                         op = ">" if side == "max" else "<"
@@ -240,7 +241,7 @@ def evaluate(check: Check, rows: dict, baseline: dict | None = None, rtol: float
                         else:
                             failures.append(f"{col} {v:.4g} {op} {side} {bound:g}")
                     if baseline is not None:
-                        old = baseline.get(check.name, {}).get(f"{col}:{side}")
+                        old = baseline.get(check.name, {}).get(f"{col}:{side}" if check.population else col)
                         if old is not None and math.isfinite(old):
                             worse = v - old if side == "max" else old - v
                             if worse > rtol * max(abs(old), 1e-12):
