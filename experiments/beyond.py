@@ -61,8 +61,8 @@ import numpy as np  # noqa: E402
 
 import controllers  # noqa: E402
 from wmr_sim import paths, setpoints  # noqa: E402
-from wmr_sim.loop import Trace, run_closed_loop  # noqa: E402
-from wmr_sim.params import DEFAULT, FrictionParams, OdometerParams  # noqa: E402
+from wmr_sim.loop import Trace  # noqa: E402
+from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, simulate  # noqa: E402
 from wmr_sim.plants import MujocoPlant  # noqa: E402
 
 from wmr_sim.store import jsonable  # noqa: E402
@@ -87,7 +87,6 @@ LABELS = {"pid": "PID", "gpc": "GPC", "gpc-t": f"GPC + T ({TPOLE:g})", "lqmpc": 
           "lqmpc-mimo": "coupled LQMPC"}
 COLORS = {"pid": "tab:red", "gpc": "tab:blue", "gpc-t": "tab:cyan", "lqmpc": "tab:green",
           "lqmpc-mimo": "tab:purple"}
-TS = 0.01
 
 # Straight move of the disturbance section: 2 m, rim speed <= 0.3 m/s, acceleration <= 0.6 m/s^2.
 STRAIGHT_M, V_MAX, A_MAX = 2.0, 0.3, 0.6
@@ -105,7 +104,7 @@ WH_SWEEP = (0.0, 1.0, 4.0, 16.0, 64.0)
 # Noise section.
 NOISE_LEVELS = (0.0, 1.0, 2.0, 4.0)
 NOISE_SEEDS = (1, 2)
-NOISE_STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
+NOISE_STEP = dict(PAPER_STEP)
 # Stiction section.
 STICTION_AMPLITUDES = (0.02, 0.05, 0.1)
 STICTION_STEP = {"t0": 0.5, "duration": 3.5}
@@ -121,13 +120,17 @@ PATH_LIMITS = {"v_max": 0.3, "a_max": 0.6, "a_lat": 0.6, "t0": 0.5, "hold": 1.0}
 
 
 # ----------------------------------------------------------------------------- helpers
+def rundef(key: str, **keys) -> RunDef:
+    """The run of controller case ``key`` (:data:`SPECS`) with the dotted run ``keys`` (``**{"seed": 1}``)."""
+    name, params = SPECS[key]
+    k = {"controller": name, **{f"{name}.{p}": v for p, v in (params or {}).items()}}
+    k.update(keys)
+    return RunDef.from_keys(k, where=f"beyond {key}")
+
+
 def build(key: str):
     """What :func:`run_closed_loop` takes for controller ``key``: one coupled law or two SISO laws."""
-    name, params = SPECS[key]
-    c = controllers.build(name, params)
-    if getattr(c, "mimo", False):
-        return c
-    return [c, controllers.build(name, params)]
+    return build_controllers(rundef(key))
 
 
 def _rms(a) -> float:
@@ -185,12 +188,13 @@ def disturbance_torque(n: int, scenario: str) -> np.ndarray:
     return out
 
 
-def disturbance_run(key: str, scenario: str, plant: MujocoPlant | None = None, loop=None) -> Trace:
-    """Controller ``key`` (or the given ``loop``) on the straight move with the ``scenario`` braking torque."""
-    plant = plant or MujocoPlant()
+def disturbance_run(key: str, scenario: str, plant: MujocoPlant | None = None, **keys) -> Trace:
+    """Controller ``key`` (tuning changed by the dotted run ``keys``) on the straight move with the
+    ``scenario`` braking torque."""
+    rd = rundef(key, **keys)
+    plant = plant or build_plant(rd)
     ref = straight_reference(plant)
-    return run_closed_loop(plant, loop if loop is not None else build(key), ref,
-                           disturbance=disturbance_torque(len(ref), scenario))
+    return simulate(rd, plant=plant, reference=ref, disturbance=disturbance_torque(len(ref), scenario))
 
 
 def disturbance_metrics(tr: Trace, plant: MujocoPlant) -> dict:
@@ -214,16 +218,16 @@ def one_wheel_disturbance(figdir: Path) -> dict:
     """a. Braking torque on the left wheel only during a 2 m straight move: who holds the heading."""
     fname = "beyond_a_disturbance.png"
     title = "Beyond the paper (a) — braking torque on the LEFT wheel only, 2 m straight move"
-    plant = MujocoPlant()
+    plant = build_plant(rundef("pid"))
     runs = {sc: {k: disturbance_run(k, sc, plant) for k in KEYS} for sc in DISTURBANCES}
     rows = {sc: {k: disturbance_metrics(tr, plant) for k, tr in rr.items()} for sc, rr in runs.items()}
-    wh_default = float(controllers.build(*SPECS["lqmpc-mimo"]).params["wh"])
+    wh_default = float(controllers.defaults("lqmpc-mimo")["wh"])
     wh_rows = {}
     # The heading weight alone, with the paper's output-disturbance observer (so that w_h = 0 is
     # exactly the decoupled LQ-MPC); the default coupled law also estimates an input disturbance.
     for wh in WH_SWEEP:
-        tr = disturbance_run("lqmpc-mimo", "patch", plant,
-                             loop=controllers.build("lqmpc-mimo", {"wh": wh, "observer": "output"}))
+        tr = disturbance_run("lqmpc-mimo", "patch", plant, **{"lqmpc-mimo.wh": float(wh),
+                                                              "lqmpc-mimo.observer": "output"})
         wh_rows[f"{wh:g}"] = disturbance_metrics(tr, plant)
     # wh = 0 must be the decoupled LQ-MPC (the coupling is the only difference being measured).
     wh0_vs_siso = abs(wh_rows["0"]["max_heading_error_deg"] - rows["patch"]["lqmpc"]["max_heading_error_deg"])
@@ -305,15 +309,11 @@ def one_wheel_disturbance(figdir: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------- b. noise and the T-filter
-def noise_plant(level: float, seed: int) -> MujocoPlant:
-    """A fresh MuJoCo robot whose odometers add N(0, level^2) counts from ``default_rng(seed)``."""
-    return MujocoPlant(DEFAULT.with_(odometer=OdometerParams(noise_std_counts=float(level))),
-                       rng=np.random.default_rng(seed))
-
-
 def noise_run(key: str, level: float, seed: int) -> Trace:
-    """Controller ``key`` on the 1 rad step with odometer noise ``level`` [counts] seeded by ``seed``."""
-    return run_closed_loop(noise_plant(level, seed), build(key), setpoints.step(**NOISE_STEP))
+    """Controller ``key`` on the 1 rad step with odometer noise ``level`` [counts] seeded by ``seed``
+    (a fresh robot whose odometers add N(0, level^2) counts from ``default_rng(seed)``)."""
+    return simulate(rundef(key, **{"odometer.noise_std_counts": float(level), "seed": int(seed)},
+                           **{f"setpoint.{k}": v for k, v in NOISE_STEP.items()}))
 
 
 def _noise_metrics(tr: Trace, clean: Trace) -> dict:
@@ -405,14 +405,23 @@ def noise_tfilter(figdir: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------- c. stiction
+def stiction_keys(on: bool, amplitude: float | None = None) -> dict:
+    """Run keys of the stiction section: static friction on or off, a small step of ``amplitude`` [rad]."""
+    k = {"friction.stiction": bool(on), **{f"setpoint.{n}": v for n, v in STICTION_STEP.items()}}
+    if amplitude is not None:
+        k["setpoint.amplitude"] = float(amplitude)
+    return k
+
+
 def stiction_plant(on: bool) -> MujocoPlant:
     """The MuJoCo robot with (``on``) or without static friction above the Coulomb friction."""
-    return MujocoPlant(DEFAULT.with_(friction=FrictionParams(stiction=bool(on))))
+    return build_plant(rundef("pid", **stiction_keys(on)))
 
 
 def step_run(key: str, amplitude: float, plant: MujocoPlant) -> Trace:
-    """Controller ``key`` on a small step of ``amplitude`` [rad] at t0 = 0.5 s (3.5 s in all)."""
-    return run_closed_loop(plant, build(key), setpoints.step(amplitude, **STICTION_STEP))
+    """Controller ``key`` on a small step of ``amplitude`` [rad] at t0 = 0.5 s (3.5 s in all) on ``plant``
+    (a :func:`stiction_plant`)."""
+    return simulate(rundef(key, **stiction_keys(plant.params.friction.stiction, amplitude)), plant=plant)
 
 
 def step_metrics_counts(tr: Trace, plant: MujocoPlant) -> dict:
@@ -538,7 +547,7 @@ def stiction(figdir: Path) -> dict:
 def path_run(key: str, path_key: str, plant: MujocoPlant, record_bodies: bool = False):
     """Controller ``key`` along path ``path_key``; returns (trace, set points)."""
     sp = paths.plant_path_setpoints(plant, PATHS[path_key](), **PATH_LIMITS)
-    return run_closed_loop(plant, build(key), sp.wheels, record_bodies=record_bodies), sp
+    return simulate(rundef(key), plant=plant, reference=sp.wheels, record_bodies=record_bodies), sp
 
 
 def path_cte(tr: Trace, sp: paths.PathSetpoints) -> np.ndarray:
@@ -572,7 +581,7 @@ def path_tracking(figdir: Path, recdir: Path | None = None) -> dict:
     title = "Beyond the paper (d) — path tracking on the MuJoCo robot"
     from wmr_sim.recording import record_trace
 
-    plant = MujocoPlant()
+    plant = build_plant(rundef("pid"))
     runs, rows, recs, sps = {}, {}, [], {}
     for pk in PATHS:
         runs[pk], rows[pk] = {}, {}

@@ -44,11 +44,11 @@ import numpy as np  # noqa: E402
 
 import controllers  # noqa: E402
 from controllers.models import K_PAPER, TAU_PAPER, black_box_tf, discretise  # noqa: E402
-from wmr_sim import setpoints  # noqa: E402
 from wmr_sim.identify import SAMPLE_PERIOD, identify  # noqa: E402
-from wmr_sim.loop import Trace, run_closed_loop  # noqa: E402
-from wmr_sim.metrics import overshoot_pct, step_metrics  # noqa: E402
-from wmr_sim.plants import LinearPlant, MujocoPlant  # noqa: E402
+from wmr_sim.loop import Trace  # noqa: E402
+from wmr_sim.run import PAPER_STEP, SIDES, TS, RunDef, build_plant, simulate, trace_metrics  # noqa: E402
+from wmr_sim.run import wheel as run_wheel  # noqa: E402
+from wmr_sim.metrics import overshoot_pct  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 
 from .paper import CONTROLLER_LABELS, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4  # noqa: E402
@@ -56,8 +56,8 @@ from .paper import CONTROLLER_LABELS, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABL
 __all__ = ["ALL", "fig05_06", "fig08", "fig09", "fig10", "fig11", "fig12", "fig13", "fig14", "fig15",
            "fig16", "fig17", "fig18", "fig19", "fig20", "fig21", "fig22", "fig23", "run_all"]
 
-#: The 1 rad step of Table 4 and Figs. 9, 15, 19, 22, 23.
-STEP = {"amplitude": 1.0, "t0": 1.0, "duration": 4.0}
+#: The 1 rad step of Table 4 and Figs. 9, 15, 19, 22, 23 (its one home: wmr_sim.setpoints.PAPER_STEP).
+STEP = PAPER_STEP
 #: Ramp set point of Figs. 17 and 20 (the paper gives no numbers): 2 rad/s from t0 = 1 s up to 5 rad, then held.
 RAMP = {"slope": 2.0, "t0": 1.0, "amplitude": 5.0, "duration": 6.0}
 #: Paper tunings (section 5.2 and 6.2), as the controllers' defaults hold them.
@@ -69,7 +69,6 @@ RMS_IDENTICAL_RAD = 0.03
 #: "Without overshoot" on the quantised odometers: at most this many counts past the set point (the
 #: set point need not fall on a count, so one count is resolution, two the band of the MuJoCo checks).
 OVERSHOOT_COUNTS_SMOOTH = 2.0
-TS = 0.01
 DPI = 110
 COLORS = {"pid": "tab:red", "gpc": "tab:blue", "lqmpc": "tab:green"}
 
@@ -94,18 +93,28 @@ def _style(ax, xlabel: str, ylabel: str, legend: bool = True, loc: str = "best")
         ax.legend(loc=loc, fontsize=8)
 
 
-def _run(name: str, plant, params: dict | None, ref: np.ndarray) -> Trace:
-    """Closed loop of controller ``name`` (paper tuning updated by ``params``) on both wheels."""
-    return run_closed_loop(plant, [controllers.build(name, params), controllers.build(name, params)], ref)
+def rundef(name: str, params: dict | None = None, plant: str = "linear", **setpoint) -> RunDef:
+    """The run of a figure: controller ``name`` (paper tuning updated by ``params``) on ``plant``,
+    the paper's step unless ``setpoint`` keys (``amplitude``, ``t0``, ``duration``, ``kind``, ...) say otherwise."""
+    keys = {"controller": name, "plant.kind": plant}
+    keys.update({f"{name}.{k}": v for k, v in (params or {}).items()})
+    keys.update({f"setpoint.{k}": v for k, v in setpoint.items()})
+    return RunDef.from_keys(keys, where="figures")
 
 
-def _step_ref(amplitude: float = STEP["amplitude"], t0: float = STEP["t0"],
-              duration: float = STEP["duration"]) -> np.ndarray:
-    return setpoints.step(amplitude, t0, duration)
+def _run(name: str, params: dict | None = None, plant: str = "linear", *, on=None, **setpoint) -> Trace:
+    """Closed loop of :func:`rundef` (on the already built plant ``on``, if given)."""
+    return simulate(rundef(name, params, plant, **setpoint), plant=on)
+
+
+#: The step-response metrics of one wheel, as the figures report them.
+STEP_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
+             "final_error_rad")
 
 
 def _metrics(tr: Trace, t0: float = STEP["t0"], wheel: int = 0) -> dict:
-    return step_metrics(tr.t, tr.ref[:, wheel], tr.y[:, wheel], tr.u[:, wheel], t0)
+    m = run_wheel(trace_metrics(tr, t0), SIDES[wheel])
+    return {k: m[k] for k in STEP_KEYS}
 
 
 def _rms(a) -> float:
@@ -134,7 +143,7 @@ def fig05_06(figdir: Path) -> dict:
     """Figs. 5-6: identification staircase at 50 Hz and the first-order fit of the 10 -> 11 V step."""
     fname = "fig05_06_identification.png"
     title = "Figs. 5-6 — Identification: successive 1 V steps (50 Hz) and fit of the 10 → 11 V step"
-    res = identify(MujocoPlant())
+    res = identify(build_plant(RunDef.from_keys({"plant.kind": "mujoco"})))
     tr = res.trace
     ts = tr.ts
     t = tr.t
@@ -292,9 +301,8 @@ def fig08(figdir: Path) -> dict:
 
 # ----------------------------------------------------------------------------- Figs. 9, 15, 19
 def _linear_vs_mujoco(figdir: Path, name: str, fid: str, fname: str, title: str) -> dict:
-    r = _step_ref()
-    tl = _run(name, LinearPlant(), None, r)
-    tm = _run(name, MujocoPlant(), None, r)
+    tl = _run(name)
+    tm = _run(name, plant="mujoco")
     ml, mm = _metrics(tl), _metrics(tm)
     q = _rad_per_count(tm)
     diff = tm.y[:, 0] - tl.y[:, 0]
@@ -404,9 +412,9 @@ class _PredictionRecorder:
         return self.inner.step(y, r_preview)
 
 
-def _gpc_with_predictions(params: dict | None, samples, ref):
+def _gpc_with_predictions(params: dict | None, samples):
     rec = _PredictionRecorder(controllers.build("gpc", params), samples)
-    tr = run_closed_loop(LinearPlant(), [rec, controllers.build("gpc", params)], ref)
+    tr = simulate(rundef("gpc", params), controllers=[rec, controllers.build("gpc", params)])
     return tr, rec.pred
 
 
@@ -422,18 +430,17 @@ def fig10(figdir: Path) -> dict:
     fname = "fig10_gpc_prediction.png"
     title = "Fig. 10 — GPC: open-loop prediction against closed-loop behaviour, n_y = 28"
     ny, na = GPC_PAPER["ny"], GPC_PAPER["na"]
-    ref = _step_ref()
     k0 = int(round(STEP["t0"] / TS))
     inst = [k0 - na, k0 - na // 2, k0]                       # step first seen, half way, step instant
     window = list(range(k0 - na, k0 + ny + 1))
-    tr, pred = _gpc_with_predictions(None, window, ref)
+    tr, pred = _gpc_with_predictions(None, window)
     gaps = {k: _prediction_gap(tr, pred, k) for k in window}
     # The same gap for other prediction horizons (stable ones: n_y >= 11, see Fig. 11).
     ny_list = [12, 20, ny, 50]
     gap_vs_ny = {}
     for n in ny_list:
         w = list(range(k0 - na, k0 + n + 1))
-        trn, pn = _gpc_with_predictions({"ny": n}, w, ref)
+        trn, pn = _gpc_with_predictions({"ny": n}, w)
         g = [_prediction_gap(trn, pn, k) for k in w]
         gap_vs_ny[n] = {"at_step_rad": _prediction_gap(trn, pn, k0), "mean_rad": float(np.mean(g)),
                         "max_rad": float(np.max(g))}
@@ -522,8 +529,7 @@ def fig11(figdir: Path) -> dict:
     short_unstable = [n for n in unstable if n < ny_paper]
     ny_bad = max(short_unstable, key=lambda n: rho[n]) if short_unstable else None
     shown = sorted({*(n for n in (ny_bad,) if n is not None), 10, 15, ny_paper, 50})
-    ref = _step_ref()
-    runs = {n: _run("gpc", LinearPlant(), {"ny": n}, ref) for n in shown}
+    runs = {n: _run("gpc", {"ny": n}) for n in shown}
     per_ny = {}
     for n, tr in runs.items():
         m = _metrics(tr)
@@ -535,9 +541,8 @@ def fig11(figdir: Path) -> dict:
     # Divergence of the unstable horizon over a long run: with the 12 V bound and without it.
     long = {}
     if ny_bad is not None:
-        ref_long = _step_ref(duration=20.0)
         for lab, p in (("bounded_12v", {"ny": ny_bad}), ("unbounded", {"ny": ny_bad, "umax": 1e6})):
-            tr = _run("gpc", LinearPlant(), p, ref_long)
+            tr = _run("gpc", p, duration=20.0)
             e = tr.y[:, 0] - tr.ref[:, 0]
             over = np.flatnonzero(np.abs(tr.y[:, 0]) > 10 * STEP["amplitude"])
             early = np.abs(e[(tr.t >= 2) & (tr.t < 6)]).max()
@@ -618,10 +623,9 @@ def fig12(figdir: Path) -> dict:
     lam = GPC_PAPER["lam"]
     na_paper, ny = GPC_PAPER["na"], GPC_PAPER["ny"]
     nas = list(range(0, 41))
-    ref = _step_ref()
     Je, Ju, J, traces = [], [], [], {}
     for na in nas:
-        tr = _run("gpc", LinearPlant(), {"na": na}, ref)
+        tr = _run("gpc", {"na": na})
         e = tr.ref[:, 0] - tr.y[:, 0]
         du = np.diff(tr.u[:, 0], prepend=0.0)
         Je.append(float(np.sum(e * e)))
@@ -667,9 +671,8 @@ def fig12(figdir: Path) -> dict:
 
 
 # ----------------------------------------------------------------------------- Figs. 13, 14, 18
-def _sweep(name: str, key: str, values, ref=None, t0: float = STEP["t0"]):
-    ref = _step_ref() if ref is None else ref
-    runs = {v: _run(name, LinearPlant(), {key: v}, ref) for v in values}
+def _sweep(name: str, key: str, values, t0: float = STEP["t0"], **setpoint):
+    runs = {v: _run(name, {key: v}, t0=t0, **setpoint) for v in values}
     stats = {}
     for v, tr in runs.items():
         m = _metrics(tr, t0)
@@ -774,16 +777,15 @@ def fig16(figdir: Path) -> dict:
     fname = "fig16_gpc_constraints_30rad.png"
     title = "Fig. 16 — GPC: constrained against unconstrained law, 30 rad step (MuJoCo robot)"
     A, t0, T = 30.0, 1.0, 6.0
-    ref = _step_ref(A, t0, T)
     # The unconstrained law does not know the 12 V bound (its own output and memory u_{k-1} are not
     # limited, umax = 1e6 V); only the motor driver limits the terminal voltage to 12 V (wmr_sim.loop).
     # With n_u = 1, "constrained": false is the saturated law, identical to the QP (a clip of the increment).
     cases = {"constrained": {"constrained": True},
              "constrained_false_param": {"constrained": False},
              "unconstrained": {"constrained": False, "umax": 1e6}}
-    mj = MujocoPlant()
-    traces = {k: _run("gpc", mj, p, ref) for k, p in cases.items()}
-    lin_traces = {k: _run("gpc", LinearPlant(), cases[k], ref) for k in ("constrained", "unconstrained")}
+    mj = build_plant(rundef("gpc", plant="mujoco"))
+    traces = {k: _run("gpc", p, "mujoco", on=mj, amplitude=A, t0=t0, duration=T) for k, p in cases.items()}
+    lin_traces = {k: _run("gpc", cases[k], amplitude=A, t0=t0, duration=T) for k in ("constrained", "unconstrained")}
     stats = {k: _big_step_stats(tr, t0, A) for k, tr in traces.items()}
     lin_stats = {k: _big_step_stats(tr, t0, A) for k, tr in lin_traces.items()}
     same = float(np.max(np.abs(traces["constrained"].y[:, 0] - traces["constrained_false_param"].y[:, 0])))
@@ -854,10 +856,10 @@ def _ramp_stats(tr: Trace, t_start: float, t_end: float, amplitude: float) -> di
 
 def _ramp_figure(figdir: Path, name: str, fid: str, fname: str, title: str) -> dict:
     R = RAMP
-    ref = setpoints.ramp(R["slope"], R["t0"], R["duration"], amplitude=R["amplitude"])
     t_end = R["t0"] + R["amplitude"] / R["slope"]
-    tl = _run(name, LinearPlant(), None, ref)
-    tm = _run(name, MujocoPlant(), None, ref)
+    sp = {"kind": "ramp", "slope": R["slope"], "t0": R["t0"], "duration": R["duration"], "amplitude": R["amplitude"]}
+    tl = _run(name, **sp)
+    tm = _run(name, plant="mujoco", **sp)
     sl = _ramp_stats(tl, R["t0"], t_end, R["amplitude"])
     sm = _ramp_stats(tm, R["t0"], t_end, R["amplitude"])
 
@@ -922,14 +924,13 @@ def fig18(figdir: Path) -> dict:
     title = "Fig. 18 — LQ-MPC: impact of the input weight R"
     values = [0.005, 0.045, 0.5, 5.0]
     r_paper = LQMPC_PAPER["r"]
-    ref = _step_ref()
-    gpc = _run("gpc", LinearPlant(), None, ref)
+    gpc = _run("gpc")
     mg = _metrics(gpc)
-    runs, stats = _sweep("lqmpc", "r", values, ref)
+    runs, stats = _sweep("lqmpc", "r", values)
     for v, tr in runs.items():
         stats[v]["rms_vs_gpc_rad"] = _rms(tr.y[:, 0] - gpc.y[:, 0])
     grid = np.geomspace(values[0], values[-1], 31)
-    grid_rms = [_rms(_run("lqmpc", LinearPlant(), {"r": float(R)}, ref).y[:, 0] - gpc.y[:, 0]) for R in grid]
+    grid_rms = [_rms(_run("lqmpc", {"r": float(R)}).y[:, 0] - gpc.y[:, 0]) for R in grid]
     r_best = float(grid[int(np.argmin(grid_rms))])
     _sweep_plot(figdir, fname, title, runs, stats, f"n_c = {LQMPC_PAPER['nc']}, n_a = {LQMPC_PAPER['na']}, "
                 "Q = CᵀC", r_paper, "R",
@@ -959,12 +960,11 @@ def fig21(figdir: Path) -> dict:
     fname = "fig21_lqmpc_constraints.png"
     title = "Fig. 21 — LQ-MPC: constraint handling, QP on the MCAS against saturation"
     A = 10.0
-    ref = _step_ref(A, STEP["t0"], STEP["duration"])
     p_qp = {"constrained": True, "nc": 40}
     p_sat = {"constrained": False}
     umax = LQMPC_PAPER["umax"]
-    tq = _run("lqmpc", LinearPlant(), p_qp, ref)
-    ts_ = _run("lqmpc", LinearPlant(), p_sat, ref)
+    tq = _run("lqmpc", p_qp, amplitude=A)
+    ts_ = _run("lqmpc", p_sat, amplitude=A)
     rows = controllers.build("lqmpc", p_qp).params["mcas_rows"]
     dy = np.abs(tq.y[:, 0] - ts_.y[:, 0])
     du = np.abs(tq.u[:, 0] - ts_.u[:, 0])
@@ -972,9 +972,8 @@ def fig21(figdir: Path) -> dict:
     nsat_q = int(np.sum(np.abs(tq.u[:, 0]) >= umax - 1e-9))
     nsat_s = int(np.sum(np.abs(ts_.u[:, 0]) >= umax - 1e-9))
     # The same comparison on a 30 rad step, where the state starts outside the MCAS (QP infeasible).
-    ref30 = _step_ref(30.0, STEP["t0"], 5.0)
-    tq30 = _run("lqmpc", LinearPlant(), p_qp, ref30)
-    ts30 = _run("lqmpc", LinearPlant(), p_sat, ref30)
+    tq30 = _run("lqmpc", p_qp, amplitude=30.0, duration=5.0)
+    ts30 = _run("lqmpc", p_sat, amplitude=30.0, duration=5.0)
 
     fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(16, 5))
     a1.plot(tq.t, tq.ref[:, 0], "k--", lw=1, label="set point")
@@ -1021,8 +1020,7 @@ def fig21(figdir: Path) -> dict:
 @functools.lru_cache(maxsize=1)
 def _three_linear():
     """The three controllers on the 1 rad step, linear model (runs once; the traces are deterministic)."""
-    ref = _step_ref()
-    traces = {n: _run(n, LinearPlant(), None, ref) for n in ("pid", "gpc", "lqmpc")}
+    traces = {n: _run(n) for n in ("pid", "gpc", "lqmpc")}
     rows = {}
     for n, tr in traces.items():
         rows[n] = _metrics(tr)

@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-import controllers
-from wmr_sim.loop import Trace, run_closed_loop
+from wmr_sim.loop import Trace
+from wmr_sim.run import RunDef, simulate
 from wmr_sim.plants import MujocoPlant
 from wmr_sim.setpoints import Manoeuvre, Straight, Turn, manoeuvre
 
@@ -35,10 +35,14 @@ def cornering_setpoints(plant: MujocoPlant) -> Manoeuvre:
     return manoeuvre(CORNERING, ix.wheel_radius, ix.track_width)
 
 
+def rundef(controller: str) -> RunDef:
+    """The run of one manoeuvre: ``controller`` (its default tuning: the paper's) on the MuJoCo robot."""
+    return RunDef.from_keys({"controller": controller, "plant.kind": "mujoco"}, where="cornering")
+
+
 def track(controller: str, plant: MujocoPlant, man: Manoeuvre, record_bodies: bool = False) -> Trace:
-    """Run ``controller`` (paper tuning) on both wheels along the manoeuvre."""
-    ctrls = [controllers.build(controller), controllers.build(controller)]
-    return run_closed_loop(plant, ctrls, man.wheels, record_bodies=record_bodies)
+    """Run ``controller`` (paper tuning) on both wheels along the manoeuvre (its set points override the run's)."""
+    return simulate(rundef(controller), plant=plant, reference=man.wheels, record_bodies=record_bodies)
 
 
 def _wrap(a: float) -> float:

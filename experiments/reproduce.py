@@ -21,11 +21,10 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
 
 import controllers
 from wmr_sim.identify import identify
-from wmr_sim.plants import MujocoPlant
+from wmr_sim.run import RunDef, build_plant
 from wmr_sim.progress import progress
 from wmr_sim.store import atomic_write_text, jsonable
 
@@ -174,7 +173,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
             figs.append(fn(figdir))
             bar.update(1)
         results["figures"] = {f["id"]: {k: v for k, v in f.items() if k != "id"} for f in figs}
-        plant = MujocoPlant(timestep=timestep)
+        plant = build_plant(RunDef.from_keys({"plant.kind": "mujoco", "plant.timestep": timestep}))
         man = cornering_setpoints(plant)
         corner = {}
         for name in CONTROLLERS:

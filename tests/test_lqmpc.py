@@ -6,7 +6,7 @@ import pytest
 from scipy.linalg import solve_discrete_are
 from scipy.optimize import minimize
 
-from controllers import LQMPC, TuningError, build, discretise, mcas, steady_state_map
+from controllers import LQMPC, TuningError, build, discretise, steady_state_map
 from wmr_sim.loop import run_closed_loop
 from wmr_sim.metrics import step_metrics
 from wmr_sim.plants import LinearPlant

@@ -8,7 +8,6 @@ for the check report.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 import xml.etree.ElementTree as ET

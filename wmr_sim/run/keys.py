@@ -197,6 +197,8 @@ def _tname(v) -> str:
 def check_value(p: Param, v, where: str):
     """Canonical typed value of ``v`` for parameter ``p`` or ConfigError naming ``where``."""
     bad = ConfigError(f"{where}: expected {p.expected()}, got {v!r} ({_tname(v)})")
+    if v is None and p.kind in ("real_or_none", "path_or_none"):
+        return None
     if p.kind == "real":
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise bad

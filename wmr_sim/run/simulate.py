@@ -117,7 +117,9 @@ def build_plant(rd):
     params = robot_params(rd)
     rng = None
     if params.odometer.noise_std_counts > 0:
-        rng = np.random.default_rng([int(rd.get("seed")), int(rd.get("sample"))])
+        # The noise of a run is seeded by its seed, and in a population by (seed, sample).
+        seed = int(rd.get("seed"))
+        rng = np.random.default_rng([seed, int(rd.config["sample"])] if "sample" in rd.config else seed)
     return MujocoPlant(params, timestep=rd.get("plant.timestep"), actuation=rd.get("plant.actuation"),
                        path=rd.get("plant.mjcf"), edit=make_edit(rd.model_edits), rng=rng,
                        settle=rd.get("plant.settle"))
