@@ -125,9 +125,8 @@ def test_linear_and_mujoco_nearly_identical(results, fid):
 
 def test_fig10_one_step_prediction_is_exact_on_the_design_model():
     """On the linear plant (= the GPC's model) the first predicted output is the next closed-loop sample."""
-    ref = setpoints.step(1.0, 1.0, 4.0)
     k0 = 100
-    tr, pred = figures._gpc_with_predictions(None, [k0 - 18, k0], ref)
+    tr, pred = figures._gpc_with_predictions(None, [k0 - 18, k0])
     for k in (k0 - 18, k0):
         assert pred[k]["y"][0] == pytest.approx(tr.y[k + 1, 0], abs=1e-9)
         assert pred[k]["u"][0] == pytest.approx(tr.u[k, 0], abs=1e-9)

@@ -402,10 +402,10 @@ def test_patch_on_mujoco_coupled_default_beats_decoupled_laws():
     from experiments import beyond
     plant = MujocoPlant()
     peak = {}
-    for key, loop in (("coupled", build_loop("lqmpc-mimo")),
-                      ("coupled-input", build_loop("lqmpc-mimo", {"observer": "input"})),
-                      ("lqmpc", build_loop("lqmpc")), ("gpc", build_loop("gpc"))):
-        tr = beyond.disturbance_run(key, "patch", plant, loop=loop)
+    for key, case, keys in (("coupled", "lqmpc-mimo", {}),
+                            ("coupled-input", "lqmpc-mimo", {"lqmpc-mimo.observer": "input"}),
+                            ("lqmpc", "lqmpc", {}), ("gpc", "gpc", {})):
+        tr = beyond.disturbance_run(case, "patch", plant, **keys)
         peak[key] = beyond.disturbance_metrics(tr, plant)["max_heading_error_deg"]
     print(f"\npeak heading error [deg]: {peak}")
     assert peak["coupled"] < 0.7 * peak["lqmpc"]

@@ -48,7 +48,7 @@ def cmd_run(a) -> int:
     tr = simulate(rd, plant=plant, controllers=ctrls, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")
     metrics = trace_metrics(tr, rd)
     out = {
-        "controller": rd.controller, "plant": rd.plant_kind, "params": controller_params(ctrls),
+        "controller": rd.controller, "plant": rd.plant_kind, "params": controller_params(ctrls, rd),
         "run": dict(rd.config), "run_id": rd.run_id,
         "setpoint": {"kind": rd.get("setpoint.kind"), "amplitude_rad": rd.get("setpoint.amplitude"),
                      "slope_rad_s": rd.get("setpoint.slope"), "t0_s": rd.t0,

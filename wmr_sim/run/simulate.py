@@ -208,10 +208,16 @@ def _first(c):
     return c if getattr(c, "mimo", False) else c[0]
 
 
-def controller_params(ctrls) -> dict:
-    """The effective tuning of a built loop (its first controller's ``params``, {} if it has none)."""
+def controller_params(ctrls, rd=None) -> dict:
+    """The effective tuning of a built loop: its first controller's ``params``; for a law without
+    them, the tuning it was built with (its ``DEFAULTS`` updated by the run's keys, if ``rd`` is given)."""
     p = getattr(_first(ctrls), "params", None)
-    return dict(p) if isinstance(p, dict) else {}
+    if isinstance(p, dict):
+        return dict(p)
+    if rd is None:
+        return {}
+    import controllers
+    return {**controllers.defaults(rd.controller_ref), **rd.tuning}
 
 
 def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
