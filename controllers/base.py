@@ -17,6 +17,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from .errors import NonFiniteError
+
 
 class Controller(ABC):
     """Abstract controller running at a fixed sample time.
@@ -48,3 +50,20 @@ class Controller(ABC):
     def params(self) -> dict:
         """Every effective tuning value, by the paper's parameter names."""
         return {}
+
+    def _use_model(self, model) -> None:
+        """Design on ``model`` (default: Eq. 5 discretised at Ts = 0.01 s); ``ts`` is its sample time."""
+        from .models import discretise
+        self.model = model if model is not None else discretise()
+        self.ts = float(self.model.ts)
+
+
+def saturate(u: float, umax: float, y, r_k) -> float:
+    """``u`` limited to [-umax, umax]; :class:`NonFiniteError` if it is nan (a non-finite ``y`` or ``r_k``)."""
+    if u > umax:
+        return umax
+    if u < -umax:
+        return -umax
+    if u != u:
+        raise NonFiniteError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_k!r}")
+    return u

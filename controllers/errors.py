@@ -8,7 +8,8 @@ from __future__ import annotations
 import math
 import numbers
 
-__all__ = ["ControllerError", "TuningError", "SolverError", "check_int", "check_real", "check_bool"]
+__all__ = ["ControllerError", "TuningError", "SolverError", "NonFiniteError", "check_int", "check_real",
+           "check_bool"]
 
 
 class ControllerError(Exception):
@@ -17,6 +18,10 @@ class ControllerError(Exception):
 
 class TuningError(ControllerError, ValueError):
     """An invalid controller tuning (out of range, non-finite, wrong type, unknown name)."""
+
+
+class NonFiniteError(ControllerError, ValueError):
+    """A non-finite measurement or reference reached a control law (its output would be nan)."""
 
 
 class SolverError(ControllerError, RuntimeError):

@@ -36,9 +36,9 @@ import math
 import numpy as np
 from scipy.linalg import solve_triangular, toeplitz
 
-from .base import Controller
+from .base import Controller, saturate
 from .errors import TuningError, check_bool, check_int, check_real
-from .models import DiscreteModel, discretise
+from .models import DiscreteModel
 from .qp import SOLVERS, DenseQP
 
 __all__ = ["GPC", "GPC_DEFAULTS", "carima", "prediction_matrices", "preview_map", "t_polynomial",
@@ -280,8 +280,7 @@ class GPC(Controller):
                  constrained: bool = GPC_DEFAULTS["constrained"], umax: float = GPC_DEFAULTS["umax"],
                  dumax: float | None = GPC_DEFAULTS["dumax"], solver: str = GPC_DEFAULTS["solver"],
                  tpole: float = GPC_DEFAULTS["tpole"], tord: int = GPC_DEFAULTS["tord"], tpoly=None):
-        self.model = model if model is not None else discretise()
-        self.ts = float(self.model.ts)
+        self._use_model(model)
         self.ny = check_int("ny", ny, lo=1)
         self.nu = check_int("nu", nu, lo=1, hi=self.ny, what="1 <= nu <= ny")
         self.na = check_int("na", na, lo=0)
@@ -397,12 +396,7 @@ class GPC(Controller):
             u = u_prev + du
         else:
             u = self._step_qp(du, u_prev, r_preview)
-        if u > um:
-            u = um
-        elif u < -um:
-            u = -um
-        if not math.isfinite(u):
-            raise ValueError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
+        u = saturate(u, um, y, r_preview[0])
         du = u - u_prev
         if self._dup:
             for c, v in zip(self._tt, self._dup):      # du~_k = du_k - t1 du~_{k-1} - ... (1/T)

@@ -48,9 +48,9 @@ import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.optimize import linprog
 
-from .base import Controller
+from .base import Controller, saturate
 from .errors import SolverError, TuningError, check_bool, check_int, check_real
-from .models import DiscreteModel, discretise
+from .models import DiscreteModel
 from .qp import SOLVERS, DenseQP
 
 __all__ = ["LQMPC", "LQMPC_DEFAULTS", "steady_state_map", "autonomous_model", "mcas", "lqmpc_design"]
@@ -324,8 +324,7 @@ class LQMPC(Controller):
                  nc: int = LQMPC_DEFAULTS["nc"], na: int = LQMPC_DEFAULTS["na"],
                  constrained: bool = LQMPC_DEFAULTS["constrained"], umax: float = LQMPC_DEFAULTS["umax"],
                  solver: str = LQMPC_DEFAULTS["solver"]):
-        self.model = model if model is not None else discretise()
-        self.ts = float(self.model.ts)
+        self._use_model(model)
         set_lq_tuning(self, r, nc, na, constrained, umax, solver)
 
         A, B, C = (np.asarray(v, float) for v in (self.model.A, self.model.B, self.model.C))
@@ -408,12 +407,7 @@ class LQMPC(Controller):
             u = u_unc
         else:
             u = self._step_qp(x, d, r_preview, u_unc)
-        if u > um:
-            u = um
-        elif u < -um:
-            u = -um
-        if not math.isfinite(u):
-            raise ValueError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
+        u = saturate(u, um, y, r_preview[0])
         # Independent model driven by the applied input (Eq. 30).
         A, B = self._Ad, self._B
         n = self.n

@@ -56,7 +56,7 @@ import control as ct
 import numpy as np
 from scipy.linalg import block_diag, solve_discrete_are, solve_discrete_lyapunov
 
-from .base import Controller
+from .base import Controller, saturate
 from .errors import SolverError, TuningError, check_real
 from .lqmpc import _lp_max, set_lq_tuning, steady_state_map
 from .models import DiscreteModel, discretise
@@ -546,11 +546,8 @@ class LQMPCMIMO(Controller):
             us = self._step_qp(x, d0, d1, r_left, r_right, us)
         um = self.umax
         ul, ur = us
-        ul = um if ul > um else (-um if ul < -um else ul)
-        ur = um if ur > um else (-um if ur < -um else ur)
-        if not (math.isfinite(ul) and math.isfinite(ur)):
-            raise ValueError(f"y, r_preview: expected finite values, got y=({y_left!r}, {y_right!r}), "
-                             f"r_k=({r_left[0]!r}, {r_right[0]!r})")
+        ul = saturate(ul, um, (y_left, y_right), (r_left[0], r_right[0]))
+        ur = saturate(ur, um, (y_left, y_right), (r_left[0], r_right[0]))
         # Independent model driven by the applied inputs (Eq. 30); input observer: time update
         # x^_k+1|k = A x^_k|k + B (u_k + d_u,k|k).
         u = (ul, ur) if self.obs is None else (ul + d0, ur + d1)

@@ -13,7 +13,7 @@ import math
 import control as ct
 import numpy as np
 
-from .base import Controller
+from .base import Controller, saturate
 from .errors import check_bool, check_real
 from .models import TS_PAPER, DiscreteModel, black_box_tf, discretise
 
@@ -73,8 +73,7 @@ class PID(Controller):
                  tau_i: float = PID_DEFAULTS["tau_i"], tau_d: float = PID_DEFAULTS["tau_d"],
                  n: float = PID_DEFAULTS["n"], umax: float = PID_DEFAULTS["umax"],
                  constrained: bool = PID_DEFAULTS["constrained"]):
-        self.model = model if model is not None else discretise()
-        self.ts = float(self.model.ts)
+        self._use_model(model)
         self.kp = check_real("kp", kp, lo=0.0, lo_open=True, unit="V/rad")
         self.tau_i = check_real("tau_i", tau_i, lo=0.0, lo_open=True, unit="s")
         self.tau_d = check_real("tau_d", tau_d, lo=0.0, lo_open=True, unit="s")
@@ -112,10 +111,7 @@ class PID(Controller):
         self._d = self._ad * self._d + self._bd * (e - self._e_prev)       # Eq. (6): d_k
         self._e_prev = e
         v = p + self._i + self._d
-        um = self.umax
-        u = um if v > um else (-um if v < -um else v)
-        if not math.isfinite(u):
-            raise ValueError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
+        u = saturate(v, self.umax, y, r_preview[0])
         self._excess = v - u
         return u
 

@@ -62,7 +62,7 @@ from .qp import SOLVERS
 
 __all__ = ["build", "build_loop", "is_mimo", "parse_params", "parse_value", "CONTROLLERS", "CONTROLLER_NAMES",
            "PARAM_KINDS", "PARAM_CHOICES", "ENTRY_POINT_GROUP", "defaults", "resolve", "param_kinds",
-           "param_choices", "is_builtin", "infer_value"]
+           "param_choices", "is_builtin", "infer_value", "installed_names"]
 
 #: The built-in laws: the one home of the controller names.
 CONTROLLERS = {"pid": PID, "gpc": GPC, "lqmpc": LQMPC, "lqmpc-mimo": LQMPCMIMO}
@@ -90,6 +90,11 @@ def _entry_points() -> dict:
         return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
     except Exception:       # broken metadata of some installed package: no plug-ins, not a crash
         return {}
+
+
+def installed_names() -> list:
+    """Names of the controllers installed through the entry-point group :data:`ENTRY_POINT_GROUP`."""
+    return sorted(_entry_points())
 
 
 @lru_cache(maxsize=64)

@@ -37,6 +37,28 @@ class ConstantVoltage:
         return self.u
 
 
+def float_leaves(x, path="", kinds=(float,)):
+    """(path, value) of every leaf of a nested dict/list of type ``kinds`` (all leaves with ``kinds=None``)."""
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from float_leaves(v, f"{path}.{k}", kinds)
+    elif isinstance(x, (list, tuple)):
+        for i, v in enumerate(x):
+            yield from float_leaves(v, f"{path}[{i}]", kinds)
+    elif kinds is None or isinstance(x, kinds):
+        yield path, x
+
+
+def cli_one_line_error(main, capsys, *argv) -> str:
+    """Run the CLI; assert exit 2 with exactly one line on stderr and no traceback; return that line."""
+    rc = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    assert rc == 2, (rc, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
 @pytest.fixture(scope="session")
 def identification():
     from wmr_sim.identify import identify

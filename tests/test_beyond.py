@@ -16,6 +16,8 @@ import pytest
 
 import controllers
 from experiments import beyond
+
+from conftest import float_leaves
 from wmr_sim.loop import run_closed_loop
 from wmr_sim.params import DEFAULT, FrictionParams
 from wmr_sim.plants import MujocoPlant
@@ -152,15 +154,8 @@ def test_reversal_count_by_hand():
 
 
 # ----------------------------------------------------------------------------- the report section
-def _leaves(x, path=""):
-    if isinstance(x, dict):
-        for k, v in x.items():
-            yield from _leaves(v, f"{path}.{k}")
-    elif isinstance(x, (list, tuple)):
-        for i, v in enumerate(x):
-            yield from _leaves(v, f"{path}[{i}]")
-    else:
-        yield path, x
+def _leaves(x):
+    return float_leaves(x, kinds=None)
 
 
 def test_beyond_section_writes_figures_recordings_and_finite_numbers(section):

@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from conftest import cli_one_line_error
 from experiments.cli import main
 
 # Paper, Table 4 (linear-model simulation).
@@ -21,12 +22,7 @@ def run_cli(capsys, *argv):
 
 
 def one_line_error(capsys, *argv) -> str:
-    rc, out, err = run_cli(capsys, *argv)
-    assert rc == 2, (rc, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
+    return cli_one_line_error(main, capsys, *argv)
 
 
 def test_table4_linear_json_within_the_issue_bands(capsys):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import controllers
+from conftest import float_leaves
 from experiments import figures
 from experiments.paper import K as K_PAPER_EQ5
 from experiments.paper import PID_PHASE_MARGIN_DEG, TABLE4
@@ -38,16 +39,6 @@ def results(tmp_path_factory):
     wall = time.perf_counter() - t0
     return {"figdir": figdir, "list": res, "by_id": {r["id"]: r for r in res}, "wall_s": wall}
 
-
-def _float_leaves(x, path=""):
-    if isinstance(x, dict):
-        for k, v in x.items():
-            yield from _float_leaves(v, f"{path}.{k}")
-    elif isinstance(x, (list, tuple)):
-        for i, v in enumerate(x):
-            yield from _float_leaves(v, f"{path}[{i}]")
-    elif isinstance(x, float):
-        yield path, x
 
 
 # ----------------------------------------------------------------------------- every figure
@@ -82,7 +73,7 @@ def test_png_numbers_and_comment(results, fid):
     assert num in r["title"]
     # numbers: JSON-ready, every float finite (undefined values are None, never nan)
     json.dumps(r["numbers"])
-    leaves = list(_float_leaves(r["numbers"]))
+    leaves = list(float_leaves(r["numbers"]))
     assert leaves, "no numbers"
     bad = [(p, v) for p, v in leaves if not math.isfinite(v)]
     assert not bad, bad

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import cli_one_line_error
 from experiments.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,11 +35,7 @@ def run_cli(capsys, *argv):
 
 
 def one_line(capsys, *argv) -> str:
-    rc, out, err = run_cli(capsys, *argv)
-    assert rc == 2, (rc, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
+    return cli_one_line_error(main, capsys, *argv)
 
 
 # -- the outside law on the linear plant equals a hand loop on G(z) ---------------------------------
@@ -119,22 +116,27 @@ def test_outside_controller_failures_are_one_line(capsys, tmp_path, monkeypatch,
         assert w in line, (w, line)
 
 
-def test_entry_point_group_names_an_installed_controller(monkeypatch):
+def test_entry_point_group_names_an_installed_controller(monkeypatch, tmp_path):
+    """A package installed with ``[project.entry-points."wmr_sim.controllers"] my-lqi = "lqi_law:LQI"``:
+    its metadata (a .dist-info folder on sys.path, as pip writes it) is found by importlib.metadata."""
     import controllers.registry as reg
-
-    class EP:
-        name, value = "my-lqi", "lqi_law:LQI"
-
-        def load(self):
-            import lqi_law
-            return lqi_law.LQI
-
-    monkeypatch.setattr(reg, "_entry_points", lambda: {"my-lqi": EP()})
+    dist = tmp_path / "my_laws-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: my-laws\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[wmr_sim.controllers]\nmy-lqi = lqi_law:LQI\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg._entry_points.cache_clear()
     reg.resolve.cache_clear()
     try:
         c = reg.build("my-lqi", {"r": "0.3"})
-        assert c.params["r"] == 0.3 and c.preview == 1
+        assert type(c).__name__ == "LQI" and c.params["r"] == 0.3 and c.preview == 1
+        from wmr_sim.run import RunDef, simulate
+        rd = RunDef.from_keys({"controller": "my-lqi", "my-lqi.r": "0.3", "plant.kind": "linear",
+                               "setpoint.duration": "2"}, text=True)
+        assert rd.tuning == {"r": 0.3}
+        assert simulate(rd).y[-1, 0] > 0.9
     finally:
+        reg._entry_points.cache_clear()
         reg.resolve.cache_clear()
 
 

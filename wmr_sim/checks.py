@@ -34,14 +34,15 @@ import numpy as np
 
 from .errors import ConfigError
 from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS
-from .sweep.spec import (Spec, _is_dist, _tname, check_tuning_owners, expand, flatten, parse_aliases,
-                         parse_doc_runs, read_toml)
+from .sweep.spec import (Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
+                         parse_aliases, parse_doc_runs, read_toml)
 
 __all__ = ["Expectation", "Check", "CheckSpec", "load_checks", "parse_checks", "evaluate", "run_checks",
            "CheckResult", "BOUND_KEYS"]
 
 BOUND_KEYS = ("min", "max", "quantile")
-TOP_TABLES = ("controllers", "check")
+TOP_TABLES = {"controllers": "optional short names of outside controllers: name = \"module:Class\"",
+              "check": "one [check.<name>] table per check"}
 
 
 @dataclass(frozen=True)
@@ -168,12 +169,7 @@ def _nest(flat: dict) -> dict:
 
 def parse_checks(doc: dict, source: str = "check spec") -> CheckSpec:
     """Validate a check spec given as a dict (the parsed TOML)."""
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{source}: expected a TOML document, got {_tname(doc)}")
-    unknown = sorted(set(doc) - set(TOP_TABLES))
-    if unknown:
-        raise ConfigError(f"{source}: unknown table {unknown[0]!r}; expected [controllers] (optional) and "
-                          f"[check.<name>] tables")
+    check_tables(doc, source, TOP_TABLES)
     aliases = parse_aliases(doc.get("controllers"), source)
     checks = doc.get("check")
     if not isinstance(checks, dict) or not checks:

@@ -46,6 +46,8 @@ def load_spec(path: str | Path | None = None) -> mujoco.MjSpec:
     """Parse an MJCF file into an :class:`mujoco.MjSpec`, raising :class:`ModelError` on failure."""
     _silence_log_file()
     p = Path(path) if path is not None else SCENE_XML
+    if p.is_dir():
+        raise ModelError(f"MJCF model {p}: is a folder; expected an MJCF (.xml) scene file")
     if not p.is_file():
         raise ModelError(f"MJCF model: file not found: {p}")
     try:

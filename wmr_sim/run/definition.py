@@ -17,7 +17,7 @@ from types import MappingProxyType
 from controllers.registry import CONTROLLER_NAMES
 
 from ..errors import ConfigError
-from .keys import ALIAS_PREFIX, check_value, lookup, parameters, parse_text, tuning_owner
+from .keys import ALIAS_PREFIX, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
 
 __all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
 
@@ -125,7 +125,7 @@ class RunDef:
         if name in aliases:
             cfg[ALIAS_PREFIX + name] = aliases[name]
         if not checked:
-            names = list(CONTROLLER_NAMES) + list(aliases) + ([name] if ":" in name else [])
+            names = controller_names(aliases, [name])
             for path in cfg:
                 owner = tuning_owner(path, names)
                 if owner is not None and owner != name:

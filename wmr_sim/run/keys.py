@@ -26,7 +26,7 @@ from ..setpoints import PAPER_STEP, TS
 
 __all__ = ["Param", "parameters", "lookup", "check_value", "parse_text", "model_param", "model_nominals",
            "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY", "CONTROLLER_NAMES", "SETPOINT_KINDS", "PLANT_KINDS",
-           "ACTUATIONS", "PAPER_STEP", "TS", "tuning_owner", "controller_param", "ALIAS_PREFIX"]
+           "ACTUATIONS", "PAPER_STEP", "TS", "tuning_owner", "controller_names", "controller_param", "ALIAS_PREFIX"]
 
 SETPOINT_KINDS = ("step", "ramp", "trapezoid")
 PLANT_KINDS = ("mujoco", "linear")
@@ -257,6 +257,13 @@ def parse_text(p: Param, text: str, where: str):
     return check_value(p, infer_value(s), where)
 
 
+def controller_names(aliases=(), used=()) -> list:
+    """Every name a tuning key may start with: built-in, installed (entry points), short names, and
+    the ``module:Class`` names among ``used``."""
+    from controllers.registry import installed_names
+    return list(CONTROLLER_NAMES) + installed_names() + list(aliases) + [c for c in used if ":" in c]
+
+
 def tuning_owner(path: str, names) -> str | None:
     """The controller among ``names`` whose tuning ``path`` is (``"gpc"`` for ``"gpc.lam"``), else None."""
     best = None
@@ -294,7 +301,7 @@ def lookup(path: str, where: str, aliases: dict | None = None) -> Param:
     aliases = aliases or {}
     if path in P:
         return model_param(path) if path.startswith("model.") else P[path]
-    owner = tuning_owner(path, list(CONTROLLER_NAMES) + list(aliases))
+    owner = tuning_owner(path, controller_names(aliases))
     if owner is None and ":" in path.split(".", 1)[0] + path:
         # module:Class.param: the controller part is everything before the last dot after the ':'
         head, _, key = path.rpartition(".")

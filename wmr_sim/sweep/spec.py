@@ -43,7 +43,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..run.definition import RunDef, canonical_json, check_alias, check_combination, run_id
 from ..run.keys import (ALIAS_PREFIX, CONTROLLER_NAMES, GRAVITY, MODEL_PARAMS, TYRE_NOMINAL_LOAD_N, Param,  # noqa: F401
-                        check_value, lookup, model_nominals, model_param, parameters, tuning_owner)
+                        check_value, controller_names, lookup, model_nominals, model_param, parameters, tuning_owner)
 
 __all__ = ["Param", "Spec", "Dist", "parameters", "load_spec", "parse_spec", "parse_doc_runs", "expand", "run_id",
            "canonical_json", "CONTROLLER_NAMES", "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY", "flatten",
@@ -287,7 +287,7 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, samples_ok: bool = Tru
 
 def check_tuning_owners(keys, ctrls: list, aliases: dict, source: str, table: str) -> None:
     """Tuning keys must belong to a controller of the runs."""
-    names = list(CONTROLLER_NAMES) + list(aliases) + [c for c in ctrls if ":" in c]
+    names = controller_names(aliases, ctrls)
     for path in keys:
         head = tuning_owner(path, names)
         if head is not None and head not in ctrls:
@@ -295,17 +295,22 @@ def check_tuning_owners(keys, ctrls: list, aliases: dict, source: str, table: st
                               f"(controllers: {ctrls}); add it to [grid] controller or remove the key")
 
 
-def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: str = "sweep") -> Spec:
-    """Validate a spec given as a dict (the parsed TOML)."""
+def check_tables(doc, source: str, tables: dict) -> None:
+    """``doc`` is a TOML document whose top-level keys are the ``tables`` (name -> what), each a table."""
     if not isinstance(doc, dict):
         raise ConfigError(f"{source}: expected a TOML document (tables), got {_tname(doc)}")
-    unknown = sorted(set(doc) - set(SECTIONS))
+    unknown = sorted(set(doc) - set(tables))
     if unknown:
         raise ConfigError(f"{source}: unknown table or key {unknown[0]!r}; expected the tables "
-                          f"{list(SECTIONS)} ({'; '.join(f'[{k}]: {v}' for k, v in SECTIONS.items())})")
-    for sec in SECTIONS:
+                          f"{list(tables)} ({'; '.join(f'[{k}]: {v}' for k, v in tables.items())})")
+    for sec in tables:
         if sec in doc and not isinstance(doc[sec], dict):
             raise ConfigError(f"{source}: [{sec}] must be a table, got {doc[sec]!r} ({_tname(doc[sec])})")
+
+
+def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: str = "sweep") -> Spec:
+    """Validate a spec given as a dict (the parsed TOML)."""
+    check_tables(doc, source, SECTIONS)
     sw = doc.get("sweep", {})
     for k, v in sw.items():
         if k not in SWEEP_KEYS:
@@ -349,7 +354,7 @@ def expand(spec: Spec) -> list[dict]:
     """
     P = parameters()
     ctrls = spec.controllers
-    names = list(CONTROLLER_NAMES) + list(spec.aliases) + [c for c in ctrls if ":" in c]
+    names = controller_names(spec.aliases, ctrls)
     runs = []
     ids = {}
     ref_checked = {}
