@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConfigError
+from .run.keys import Param, check_value
 from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS
 from .sweep.spec import (Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
                          parse_aliases, parse_doc_runs, read_toml)
@@ -95,10 +96,11 @@ def _columns(metric: str, where: str) -> tuple:
                       f"add _left or _right for one) or {list(RUN_METRICS)}")
 
 
+_BOUND = Param("bound", "real")
+
+
 def _number(v, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{where}: expected a finite number, got {v!r} ({_tname(v)})")
-    return float(v)
+    return check_value(_BOUND, v, where)
 
 
 def _expectation(metric: str, bounds, where: str, population: bool) -> Expectation:

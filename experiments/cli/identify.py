@@ -12,13 +12,15 @@ def cmd_identify(a) -> int:
     keys = {"plant.kind": "mujoco", **({"plant.timestep": a.timestep} if a.timestep is not None else {})}
     rd = RunDef.from_keys(keys, where="identify")
     if a.set:
-        rd = RunDef.from_keys({**rd.config, **split_pairs(a.set, "--set")}, where="identify", text=True)
-    r = identify(build_plant(rd), hold=a.hold)
+        rd = rd.with_keys(split_pairs(a.set, "--set"), text=True)
+    plant = build_plant(rd)
+    r = identify(plant, hold=a.hold)
     d = r.as_dict()
     if a.json:
         print_json(d)
         return 0
-    print(f"Identification on the MuJoCo robot (1 V steps 0-12 V, 50 Hz, timestep {r.timestep * 1e3:g} ms)")
+    what = "MuJoCo robot" if plant.name == "mujoco" else f"{plant.name} plant"
+    print(f"Identification on the {what} (1 V steps 0-12 V, 50 Hz, timestep {r.timestep * 1e3:g} ms)")
     print(f"{'wheel':6} {'step [V]':>10} {'dU eff [V]':>10} {'K [rad/s/V]':>12} {'tau [s]':>9}")
     for s in d["per_step"]:
         print(f"{s['wheel']:6} {s['u_from_v']:4.0f}->{s['u_to_v']:<4.0f} {s['du_effective_v']:10.2f} "
@@ -35,5 +37,6 @@ def add_parser(sub) -> None:
     s.add_argument("--timestep", type=float, default=None, help="physics timestep [s] (default 0.001)")
     s.add_argument("--hold", type=float, default=1.0, help="duration of each voltage level [s]")
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="robot run keys (model.*, motor.*, friction.*, odometer.*, plant.*): identify a variant")
+                   help="robot run keys (model.*, motor.*, friction.*, odometer.*, plant.*): identify a variant "
+                        "(plant.kind=linear identifies G(s) itself: a check of the fit)")
     s.set_defaults(func=cmd_identify)

@@ -36,7 +36,7 @@ def rundef_from_args(a):
             raise ConfigError(f"--param {k}: also given as --set {key}; give it once")
         text[key] = v
     typed = RunDef.from_keys(keys, where="run")      # options first: their own messages
-    return RunDef.from_keys({**typed.config, **text} if text else dict(typed.config), where="run", text=True)
+    return RunDef.from_keys({**typed.config, **text}, where="run", text=True) if text else typed
 
 
 def cmd_run(a) -> int:

@@ -156,17 +156,9 @@ class RunDef:
         raise ConfigError(f"{where}: controller: expected one of {list(CONTROLLER_NAMES) + sorted(aliases)} "
                           f"or 'module:Class', got {name!r}")
 
-    def replace(self, **keys) -> "RunDef":
-        """A copy with some keys changed (dotted names with '__' for '.': ``plant__kind="linear"``)."""
-        cfg = dict(self.config)
-        cfg.update({k.replace("__", "."): v for k, v in keys.items()})
-        return RunDef.from_keys(cfg)
-
-    def with_keys(self, keys: dict) -> "RunDef":
-        """A copy with the dotted ``keys`` set (checked)."""
-        cfg = dict(self.config)
-        cfg.update(keys)
-        return RunDef.from_keys(cfg)
+    def with_keys(self, keys: dict, text: bool = False) -> "RunDef":
+        """A copy with the dotted ``keys`` set (checked; ``text``: values as typed on a command line)."""
+        return RunDef.from_keys({**self.config, **keys}, text=text)
 
     # -- typed views -----------------------------------------------------------------------------
     def get(self, path: str):
