@@ -3,6 +3,16 @@
 Every message names what was wrong, where, what was expected and what was
 received. The CLI turns any :class:`WmrSimError` (and any
 :class:`controllers.ControllerError`) into one line on stderr and exit code 2.
+This module is the one home of the hierarchy:
+
+- :class:`WmrSimError`
+  - :class:`ModelError` (ValueError): a missing, malformed or incomplete MJCF model
+  - :class:`ConfigError` (ValueError): an invalid run key, option, spec or set point
+  - :class:`InputError` (ValueError): an invalid input at run time (a non-finite voltage)
+  - :class:`SimulationDiverged` (RuntimeError): MuJoCo reported an instability
+  - :class:`StoreError` (OSError): a result file or folder that cannot be written or read
+  - :class:`ExecutorError` (RuntimeError): an executor that cannot be started or reached
+  - :class:`ReplayError` (RuntimeError): the rerun viewer could not be started
 """
 from __future__ import annotations
 
@@ -25,3 +35,15 @@ class InputError(WmrSimError, ValueError):
 
 class SimulationDiverged(WmrSimError, RuntimeError):
     """MuJoCo reported a numerical instability (e.g. BADQACC) or the state became non-finite."""
+
+
+class StoreError(WmrSimError, OSError):
+    """A result folder that cannot be written or read (permissions, foreign or corrupt files)."""
+
+
+class ExecutorError(WmrSimError, RuntimeError):
+    """An executor that cannot be started or reached (e.g. no dask scheduler at the address)."""
+
+
+class ReplayError(WmrSimError, RuntimeError):
+    """The rerun viewer could not be started."""

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, WmrSimError
+from .errors import ConfigError, ReplayError
 
 __all__ = ["record_trace", "write_blueprint", "rerun_binary", "replay", "VISUAL_GROUP", "ReplayError"]
 
@@ -47,10 +47,6 @@ VISUAL_GROUP = 2
 WHEELS = ("left", "right")
 #: rerun application id of every recording (blueprints apply per application).
 APP_ID = "wmr-sim"
-
-
-class ReplayError(WmrSimError, RuntimeError):
-    """The rerun viewer could not be started."""
 
 
 def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:

@@ -30,7 +30,7 @@ from typing import Iterator
 
 import numpy as np
 
-from .errors import WmrSimError
+from .errors import StoreError
 
 __all__ = ["jsonable", "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
            "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
@@ -47,10 +47,6 @@ def _umask() -> int:
 
 
 _UMASK = _umask()
-
-
-class StoreError(WmrSimError, OSError):
-    """A result folder that cannot be written or read (permissions, foreign or corrupt files)."""
 
 
 # -- atomic files ---------------------------------------------------------------------------------

@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, WmrSimError
+from ..errors import ConfigError, ExecutorError
 from ..progress import progress
 from ..store import ResultStore, atomic_write_text, write_json
 from .spec import Spec, expand, load_spec
@@ -62,10 +62,6 @@ MAX_BATCH = 16
 BATCHES_PER_WORKER = 4
 #: Seconds to wait for a dask scheduler at dask://HOST:PORT before giving up.
 CONNECT_TIMEOUT_S = 5.0
-
-
-class ExecutorError(WmrSimError, RuntimeError):
-    """An executor that cannot be started or reached (e.g. no dask scheduler at the address)."""
 
 
 # -- executors --------------------------------------------------------------------------------------
