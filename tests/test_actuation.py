@@ -48,10 +48,12 @@ def test_callback_is_installed_only_inside_the_block_and_restored():
     try:
         plant = MujocoPlant()
         with plant.session():
-            assert mujoco.get_mjcb_control() is not other
+            # The plant's own DC-motor callback, not merely "something else" (None would pass that).
+            assert mujoco.get_mjcb_control() is plant._cb
         assert mujoco.get_mjcb_control() is other
         with pytest.raises(RuntimeError):
             with actuation.installed(plant._cb):
+                assert mujoco.get_mjcb_control() is plant._cb
                 raise RuntimeError("boom")
         assert mujoco.get_mjcb_control() is other
     finally:
