@@ -44,6 +44,11 @@ from .qp import SOLVERS, DenseQP
 __all__ = ["GPC", "GPC_DEFAULTS", "carima", "prediction_matrices", "preview_map", "t_polynomial",
            "tfilter_prediction_matrices"]
 
+#: Largest prediction and preview horizon [samples]: 5 s at 100 Hz, 55 time constants of Eq. (5). A longer
+#: horizon says nothing more about the plant, and an n_u = n_y = 500 QP already takes about 1.5 ms a step here.
+HORIZON_MAX = 500
+HORIZON_WHY = "at most 500 samples = 5 s, 55 time constants of the plant"
+
 #: Paper defaults (section 5.2) and the 12 V supply; no T-filter (tpole = 0) as in the paper.
 GPC_DEFAULTS = {"ny": 28, "nu": 1, "na": 18, "lam": 1.0, "constrained": False, "umax": 12.0,
                 "dumax": None, "solver": "daqp", "tpole": 0.0, "tord": 1}
@@ -281,9 +286,9 @@ class GPC(Controller):
                  dumax: float | None = GPC_DEFAULTS["dumax"], solver: str = GPC_DEFAULTS["solver"],
                  tpole: float = GPC_DEFAULTS["tpole"], tord: int = GPC_DEFAULTS["tord"], tpoly=None):
         self._use_model(model)
-        self.ny = check_int("ny", ny, lo=1)
+        self.ny = check_int("ny", ny, lo=1, hi=HORIZON_MAX, what=HORIZON_WHY)
         self.nu = check_int("nu", nu, lo=1, hi=self.ny, what="1 <= nu <= ny")
-        self.na = check_int("na", na, lo=0)
+        self.na = check_int("na", na, lo=0, hi=HORIZON_MAX, what=HORIZON_WHY)
         self.lam = check_real("lam", lam, lo=0.0)
         self.constrained = check_bool("constrained", constrained)
         self.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")

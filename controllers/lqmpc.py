@@ -249,15 +249,23 @@ def _design(A, B, C, r, nc, na):
             "Sc": Sc, "Sxc": Sxc, "Scr": Scr, "Lx": Lx, "Lr": Lr, "W": W}
 
 
-def set_lq_tuning(ctrl, r, nc, na, constrained, umax, solver) -> None:
+#: Largest control horizon n_c [samples] of the SISO law: building the MCAS for n_c = 100 takes about 2 s
+#: here (n_c = 200: 11 s) and the paper's largest is 40.
+NC_MAX = 100
+#: Largest preview n_a [samples]: 5 s at 100 Hz (the GPC's bound).
+NA_MAX = 500
+
+
+def set_lq_tuning(ctrl, r, nc, na, constrained, umax, solver, nc_max: int = NC_MAX) -> None:
     """Check and set the tuning shared by :class:`LQMPC` and the coupled law (TuningError on bad input).
 
     Sets ``r`` (R > 0), ``nc`` (>= 1), ``na`` (>= 0), ``constrained``, ``umax`` (> 0 V),
     ``solver``, ``preview = na + 1`` and zeroes ``fallbacks`` and ``max_violation``.
     """
     ctrl.r = check_real("r", r, lo=0.0, lo_open=True)
-    ctrl.nc = check_int("nc", nc, lo=1)
-    ctrl.na = check_int("na", na, lo=0)
+    ctrl.nc = check_int("nc", nc, lo=1, hi=nc_max, what=f"at most {nc_max}: the offline design grows fast "
+                                                       f"with n_c; the paper's largest is 40")
+    ctrl.na = check_int("na", na, lo=0, hi=NA_MAX, what="at most 500 samples = 5 s of preview")
     ctrl.constrained = check_bool("constrained", constrained)
     ctrl.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
     if solver not in SOLVERS:

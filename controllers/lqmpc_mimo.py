@@ -80,6 +80,9 @@ SIGMA_D = 0.03
 #: weight chosen on the MuJoCo braking scenario, and the input-disturbance observer, which holds the
 #: heading under a one-wheel braking torque better than every decoupled law (docs/controllers.md);
 #: observer="output" is the paper's (Rossiter's) estimate, with which wh = 0 is exactly two lqmpc laws.
+#: Largest control horizon of the coupled law (two inputs: its MCAS for n_c = 50 takes about 3 s to build here).
+NC_MAX_MIMO = 50
+
 LQMPC_MIMO_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "wh": 4.0, "constrained": False, "umax": 12.0,
                        "solver": "daqp", "observer": "input"}
 
@@ -403,7 +406,7 @@ class LQMPCMIMO(Controller):
         if len(models) != 2 or not all(isinstance(m, DiscreteModel) for m in models):
             raise TuningError(f"model: expected a DiscreteModel or a (left, right) pair, got {model!r}")
         self.models = models
-        set_lq_tuning(self, r, nc, na, constrained, umax, solver)
+        set_lq_tuning(self, r, nc, na, constrained, umax, solver, nc_max=NC_MAX_MIMO)
         self.wh = check_real("wh", wh, lo=0.0)
         if observer not in OBSERVERS:
             raise TuningError(f"observer: expected one of {OBSERVERS}, got {observer!r}")

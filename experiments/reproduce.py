@@ -26,7 +26,7 @@ import controllers
 from wmr_sim.identify import identify
 from wmr_sim.run import RunDef, build_plant
 from wmr_sim.progress import progress
-from wmr_sim.store import atomic_write_text, jsonable
+from wmr_sim.store import atomic_write_text, check_folder, jsonable
 
 from . import figures
 from .beyond import beyond_section
@@ -149,9 +149,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     out = Path(out)
     figdir = out / "figures"
     recdir = out / "recordings"
-    figdir.mkdir(parents=True, exist_ok=True)
-    if rrd:
-        recdir.mkdir(parents=True, exist_ok=True)
+    for d in (figdir, recdir) if rrd else (figdir,):   # before any work: an unwritable --out is said at once
+        check_folder(d)
     t_start = time.perf_counter()
     results: dict = {"paper": "Huynh, Verlinden, Vande Wouwer (2017), J. Intell. Robot. Syst."}
     figs: list[dict] = []

@@ -147,13 +147,14 @@ class DCMotorCallback:
 
 @contextlib.contextmanager
 def captured_warnings(sink: list):
-    """Route MuJoCo's warning messages into ``sink`` (not stderr) for the block; restore after.
+    """Route MuJoCo's warning messages into ``sink`` (not stderr) for the block; restore the previous handler after.
 
     The plant turns a warning into a :class:`~wmr_sim.errors.SimulationDiverged` carrying the message.
     """
     def keep(msg):
         sink.append(" ".join(str(msg).split()))
     try:
+        previous = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(keep)
     except AttributeError:  # pragma: no cover - older bindings
         yield sink
@@ -161,7 +162,7 @@ def captured_warnings(sink: list):
     try:
         yield sink
     finally:
-        mujoco.set_mju_user_warning(None)
+        mujoco.set_mju_user_warning(previous)   # the handler before the block (process-global), not None
 
 
 @contextlib.contextmanager

@@ -22,12 +22,16 @@ from scipy.optimize import curve_fit
 
 from controllers.models import K_PAPER, TAU_PAPER
 
+from .errors import ConfigError
 from .loop import Trace, run_closed_loop
 from .plants import MujocoPlant
+from .setpoints import check_number
 
 __all__ = ["VoltageController", "IdentResult", "identify", "staircase"]
 
 SAMPLE_PERIOD = 0.02   # s, 50 Hz (paper, Fig. 5)
+#: Duration of each voltage level [s]: at least 5 samples at 50 Hz (0.1 s), at most 5 minutes.
+HOLD_RANGE_S = (0.1, 300.0)
 
 
 class VoltageController:
@@ -99,6 +103,15 @@ def identify(plant: MujocoPlant | None = None, *, hold: float = 1.0, du: float =
         ``per_step`` fits, and the wheel slip over the whole run [%]:
         100 * (true wheel angle - odometer estimate) / true wheel angle at the end.
     """
+    hold = check_number("hold", hold)
+    if not HOLD_RANGE_S[0] <= hold <= HOLD_RANGE_S[1]:
+        raise ConfigError(f"hold: expected a level duration in [{HOLD_RANGE_S[0]:g}, {HOLD_RANGE_S[1]:g}] s "
+                          f"(at least 5 samples at 50 Hz to fit K and tau; 5 minutes at most), "
+                          f"got {hold:g}")
+    du = check_number("du", du, positive=True)
+    u_max = check_number("u_max", u_max, positive=True)
+    if u_max / du > 1000:
+        raise ConfigError(f"du: expected at most 1000 levels (u_max / du), got {u_max:g} / {du:g}")
     if plant is None:
         plant = MujocoPlant(timestep=timestep)
     ts = SAMPLE_PERIOD

@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import StoreError
 
-__all__ = ["jsonable", "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
+__all__ = ["jsonable", "check_writable", "check_folder", "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
            "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
 
 #: Trace arrays written to each run's .npz (plus ``meta_json``, a JSON string, and ``body_names``).
@@ -71,10 +71,47 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
         with contextlib.suppress(OSError):
             os.chmod(tmp, 0o666 & ~_UMASK)      # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, dest)
+    except OSError as exc:                        # a full disk, a folder where the file should go, ...
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise StoreError(f"{dest}: cannot be written: {exc.strerror or exc}; nothing was changed there") from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def check_writable(path: str | os.PathLike) -> Path:
+    """Fail early (:class:`StoreError`) when ``path`` cannot be written: its folder is made if needed and a
+    temporary file is created and removed there; ``path`` itself is not touched."""
+    dest = Path(path)
+    if dest.is_dir():
+        raise StoreError(f"{dest}: is a folder; expected a file path")
+    try:
+        with atomic_path(dest):
+            raise _Probe
+    except _Probe:
+        pass
+    return dest
+
+
+class _Probe(Exception):
+    pass
+
+
+def check_folder(folder: str | os.PathLike) -> Path:
+    """Fail early (:class:`StoreError`) when files cannot be written in ``folder`` (made if needed)."""
+    d = Path(folder)
+    if d.exists() and not d.is_dir():
+        raise StoreError(f"{d}: is a file; expected a folder")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".wmr-sim-", suffix=".tmp", dir=d)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise StoreError(f"{d}: cannot write there: {exc.strerror or exc}") from None
+    return d
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = False) -> None:

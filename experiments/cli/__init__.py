@@ -2,8 +2,12 @@
 
 Subcommands: ``identify``, ``run``, ``table4``, ``reproduce``, ``sweep``,
 ``check``, ``replay``. Any error a user's input can cause (an invalid model,
-tuning, set point, option, spec or outside controller) is printed as one line
-on stderr and the exit code is 2; there is no traceback.
+tuning, set point, option, spec or outside controller, an unwritable or full
+output folder) reaches here as one of the project's error classes
+(:mod:`wmr_sim.errors`, :class:`controllers.ControllerError`) and is printed as
+one line on stderr, exit code 2; there is no traceback. Anything else is a bug:
+one "internal error, please report" line, exit code 70 (EX_SOFTWARE), and the
+traceback only with ``--debug`` (or ``WMR_SIM_DEBUG=1``).
 """
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ import os
 import sys
 
 from . import check, identify, replay, reproduce, run, sweep, table4
-from .common import Parser, UsageError
+from .common import Parser, UsageError, one_line
 
 __all__ = ["main", "build_parser"]
 
@@ -21,6 +25,7 @@ SUBCOMMANDS = (identify, run, table4, reproduce, sweep, check, replay)
 def build_parser() -> Parser:
     p = Parser(prog="wmr-sim", description="Wheeled-mobile-robot controller testbed on MuJoCo "
                                            "(Huynh, Verlinden, Vande Wouwer 2017).")
+    p.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser)
     for mod in SUBCOMMANDS:
         mod.add_parser(sub)
@@ -35,20 +40,34 @@ def main(argv: list[str] | None = None) -> int:
     # have the working folder there, `python -m` does: add it (last) so both behave alike.
     if os.getcwd() not in sys.path and "" not in sys.path:
         sys.path.append(os.getcwd())
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv[:1] or os.environ.get("WMR_SIM_DEBUG", "") not in ("", "0")
     try:
         a = build_parser().parse_args(argv)
         return a.func(a)
     except UsageError as exc:
-        print(str(exc), file=sys.stderr)
+        print(one_line(str(exc)), file=sys.stderr)
         return 2
     except (WmrSimError, ControllerError) as exc:
-        print(f"wmr-sim: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        print(f"wmr-sim: error: {one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("wmr-sim: error: out of memory (a run, horizon or spec larger than this machine holds; "
+              "see the limits in README 'Reliability')", file=sys.stderr)
         return 2
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
     except KeyboardInterrupt:
         print("wmr-sim: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:   # a bug: say so in one line, the traceback on request
+        if debug:
+            import traceback
+            traceback.print_exc()
+        print(f"wmr-sim: internal error ({type(exc).__name__}: {one_line(str(exc))[:300]}); please report it "
+              f"with the command line{'' if debug else ' (rerun with --debug for the traceback)'}",
+              file=sys.stderr)
+        return 70
 
 
 if __name__ == "__main__":

@@ -64,6 +64,10 @@ def cmd_check(a) -> int:
     if not (a.rtol >= 0 and a.rtol < float("inf")):
         raise ConfigError(f"--rtol: expected a finite number >= 0, got {a.rtol!r}")
     cs = load_checks(a.spec)                     # every key, metric and controller checked before any run
+    from wmr_sim.store import check_writable
+    for path in (a.junit, a.markdown):
+        if path:
+            check_writable(path)
     baseline = _baseline(a.baseline) if a.baseline else None
     t = time.perf_counter()
     results = run_checks(cs, executor=a.executor, workers=a.workers, baseline=baseline, rtol=a.rtol)

@@ -6,7 +6,12 @@ import json
 
 from wmr_sim.store import jsonable
 
-__all__ = ["Parser", "UsageError", "print_json", "add_controller_options"]
+__all__ = ["Parser", "UsageError", "print_json", "add_controller_options", "one_line"]
+
+
+def one_line(text: str) -> str:
+    """``text`` folded to one line (a message must never spill over several)."""
+    return " ".join(str(text).split())
 
 
 class UsageError(Exception):

@@ -43,6 +43,10 @@ def cmd_run(a) -> int:
     from wmr_sim.run import build_controllers, build_plant, controller_params, simulate, trace_metrics
 
     rd = rundef_from_args(a)
+    from wmr_sim.store import check_writable
+    for path in (a.csv, a.rrd):          # before the run: an unwritable output is said at once
+        if path:
+            check_writable(path)
     plant = build_plant(rd)
     ctrls = build_controllers(rd)
     tr = simulate(rd, plant=plant, controllers=ctrls, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")

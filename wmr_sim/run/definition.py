@@ -17,7 +17,7 @@ from types import MappingProxyType
 from controllers.registry import CONTROLLER_NAMES
 
 from ..errors import ConfigError
-from .keys import ALIAS_PREFIX, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
+from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
 
 __all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
 
@@ -49,6 +49,18 @@ def check_combination(cfg: dict, source: str) -> None:
         if bad:
             raise ConfigError(f"{source}: {bad[0]} applies to the linear plant, but this run has "
                               f"plant.kind = {kind!r}")
+
+
+def check_size(cfg: dict, where: str) -> None:
+    """A run's physics steps (duration / timestep) within :data:`~wmr_sim.run.keys.PHYSICS_STEPS_MAX`."""
+    if cfg.get("plant.kind", "mujoco") != "mujoco":
+        return
+    dt = cfg.get("plant.timestep") or 1e-3          # none: the shipped model's 1 ms
+    dur = cfg.get("setpoint.duration", parameters()["setpoint.duration"].default)
+    steps = dur / dt
+    if steps > PHYSICS_STEPS_MAX:
+        raise ConfigError(f"{where}: setpoint.duration / plant.timestep: expected at most {PHYSICS_STEPS_MAX:.0e} "
+                          f"physics steps (about 3 min of CPU), got {dur:g} s / {dt:g} s = {steps:.3g}")
 
 
 def check_alias(alias: str, ref, where: str) -> str:
@@ -132,6 +144,7 @@ class RunDef:
                     raise ConfigError(f"{where}: {path} is a tuning of {owner!r}, but this run's controller is "
                                       f"{name!r}")
             check_combination(cfg, where)
+            check_size(cfg, where)
             cfg = {k: cfg[k] for k in sorted(cfg)}
         rd = cls(MappingProxyType(cfg))
         if not checked:

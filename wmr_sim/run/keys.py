@@ -52,6 +52,8 @@ class Param:
     choices : allowed values of a "choice"
     group : "controller", "tuning", "setpoint", "plant", "loop", "seed", "model", "robot"
     nominal : value a ``relative = true`` draw multiplies (None: not allowed)
+    lo, hi, lo_open : the allowed range of a number (None: unbounded); ``lo_open``: ``lo`` itself excluded
+    why : what the bound protects (memory, time, physics), for the error message
     """
 
     path: str
@@ -62,6 +64,10 @@ class Param:
     choices: tuple = ()
     group: str = ""
     nominal: float | None = None
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    why: str = ""
 
     def expected(self) -> str:
         return {"real": "a finite number", "int": "an integer", "bool": "true or false",
@@ -180,6 +186,57 @@ def parameters() -> dict[str, Param]:
     for k, (unit, doc) in MODEL_PARAMS.items():    # nominal values: model_param() reads them from the MJCF
         add(Param(f"model.{k}", "real", None, unit, doc, group="model"))
     P.update(_robot_params())
+    return _bounded(P)
+
+
+#: Bounds of the numeric run keys: (lo, hi, lo_open, why). Sizes are bounded by what this machine holds
+#: and runs in reasonable time, physical values by what is physically meaningful for this robot.
+DURATION_MAX_S = 3600.0
+#: Physics steps of one run at most (duration / timestep): about 3 minutes of CPU at ~3 us a step.
+PHYSICS_STEPS_MAX = 50_000_000
+_POS = True
+BOUNDS = {
+    "setpoint.amplitude": (-1e4, 1e4, False, "10 000 rad is 500 m of rim travel"),
+    "setpoint.slope": (-1e3, 1e3, False, "50 x the 21 rad/s no-load wheel speed at 12 V"),
+    "setpoint.v_max": (0.0, 1e3, _POS, "50 x the no-load wheel speed"),
+    "setpoint.a_max": (0.0, 1e5, _POS, "far above what 12 V can give"),
+    "setpoint.t0": (0.0, DURATION_MAX_S, False, "within the longest run"),
+    "setpoint.duration": (0.0, DURATION_MAX_S, _POS, "1 h at 100 Hz is 360 000 samples, about 70 MB of trace"),
+    "setpoint.right_scale": (-100.0, 100.0, False, "a wheel set point 100 x the other's"),
+    "plant.timestep": (1e-5, 0.01, False, "1000 physics steps per control period at most, and at least one"),
+    "plant.settle": (0.0, 10.0, False, "the robot settles on its contacts in well under a second"),
+    "plant.K": (0.0, 1e3, _POS, "a gain of 1.7 rad/s/V is the paper's"),
+    "plant.tau": (1e-4, 100.0, False, "0.09 s is the paper's"),
+    "loop.friction_ff": (0.0, 12.0, False, "the 12 V supply"),
+    "seed": (0, 2 ** 63 - 1, False, "numpy seeds are non-negative"),
+    "sample": (0, 2 ** 63 - 1, False, "a draw index"),
+    "model.mass_scale": (0.0, 100.0, _POS, "a robot 100 x heavier"),
+    "model.frame_mass": (0.0, 1e3, _POS, "kg"),
+    "model.motor_mass": (0.0, 1e3, _POS, "kg"),
+    "model.wheel_mass": (0.0, 1e3, _POS, "kg"),
+    "model.tyre_friction": (0.0, 10.0, False, "-"),
+    "model.tyre_stiffness": (0.0, 1e9, _POS, "N/m"),
+    "model.tyre_damping": (0.0, 1e7, False, "N s/m"),
+    "model.caster_friction": (0.0, 10.0, False, "-"),
+    "model.armature": (0.0, 10.0, False, "kg m^2"),
+    "motor.R": (0.0, 1e3, _POS, "ohm"),
+    "motor.L": (0.0, 10.0, _POS, "H"),
+    "motor.Km": (0.0, 100.0, _POS, "N m/A"),
+    "motor.Kb": (0.0, 100.0, _POS, "V s/rad"),
+    "motor.B": (0.0, 100.0, False, "N m s/rad"),
+    "motor.u_max": (0.0, 1e3, _POS, "V"),
+    "friction.compensation_v": (0.0, 100.0, False, "V"),
+    "friction.static_ratio": (1.0, 100.0, False, "static friction is at least the Coulomb friction"),
+    "friction.stribeck_speed": (0.0, 1e3, _POS, "rad/s"),
+    "odometer.counts_per_rev": (1, 10_000_000, False, "counts/rev"),
+    "odometer.pulse_length": (0.0, 1.0, _POS, "m"),
+    "odometer.noise_std_counts": (0.0, 1e4, False, "counts"),
+}
+
+
+def _bounded(P: dict) -> dict:
+    for path, (lo, hi, lo_open, why) in BOUNDS.items():
+        P[path] = dataclasses.replace(P[path], lo=lo, hi=hi, lo_open=lo_open, why=why)
     return P
 
 
@@ -194,8 +251,7 @@ def _tname(v) -> str:
     return type(v).__name__
 
 
-def check_value(p: Param, v, where: str):
-    """Canonical typed value of ``v`` for parameter ``p`` or ConfigError naming ``where``."""
+def _check_type(p: Param, v, where: str):
     bad = ConfigError(f"{where}: expected {p.expected()}, got {v!r} ({_tname(v)})")
     if v is None and p.kind in ("real_or_none", "path_or_none"):
         return None
@@ -236,6 +292,25 @@ def check_value(p: Param, v, where: str):
             raise bad
         return v
     raise AssertionError(p.kind)
+
+
+def check_value(p: Param, v, where: str):
+    """Canonical typed value of ``v`` for parameter ``p`` (type and range) or ConfigError naming ``where``."""
+    return _in_range(p, _check_type(p, v, where), where)
+
+
+def _in_range(p: Param, v, where: str):
+    if v is None or p.kind not in ("real", "int", "real_or_none") or (p.lo is None and p.hi is None):
+        return v
+    low_bad = p.lo is not None and (v < p.lo or (p.lo_open and v <= p.lo))
+    if low_bad or (p.hi is not None and v > p.hi):
+        lo = "-inf" if p.lo is None else f"{p.lo:g}"
+        rng = f"{'(' if p.lo_open else '['}{lo}, {'inf' if p.hi is None else format(p.hi, 'g')}]"
+        unit = p.unit or (p.why if p.why and " " not in p.why else "")
+        why = p.why if " " in p.why else ""
+        raise ConfigError(f"{where}: expected a value in {rng}{f' {unit}' if unit else ''}, got {v:g}"
+                          + (f" (bound: {why})" if why else ""))
+    return v
 
 
 def parse_text(p: Param, text: str, where: str):

@@ -344,6 +344,24 @@ def _applies(path: str, controller: str, names) -> bool:
     return owner is None or owner == controller
 
 
+#: Runs of one spec at most: each expanded run holds its configuration in memory (about 1 KB), and
+#: 200 000 runs of 4 s are about 2-3 hours on 2 cores (docs/sweeps.md, throughput).
+RUNS_MAX = 200_000
+
+
+def count_runs(spec: Spec) -> int:
+    """The number of runs of ``spec``, counted without expanding it."""
+    names = controller_names(spec.aliases, spec.controllers)
+    n = 0
+    for c in spec.controllers:
+        per = 1
+        for k, v in spec.grid.items():
+            if k != "controller" and _applies(k, c, names):
+                per *= len(v)
+        n += per * max(spec.samples, 1)
+    return n
+
+
 def expand(spec: Spec) -> list[dict]:
     """All runs of ``spec``: dicts ``{"run_id", "config"}``, in spec order.
 
@@ -352,6 +370,11 @@ def expand(spec: Spec) -> list[dict]:
     [random] table and ``controllers.<name>`` for an outside controller's short
     name; anything else takes the component's default.
     """
+    n = count_runs(spec)
+    if n > RUNS_MAX:
+        raise ConfigError(f"{spec.source}: {n} runs: expected at most {RUNS_MAX} in one spec (each run's "
+                          f"configuration is held in memory; 200 000 runs of 4 s take 2-3 hours on 2 cores); "
+                          f"split it into several specs")
     P = parameters()
     ctrls = spec.controllers
     names = controller_names(spec.aliases, ctrls)
