@@ -1,14 +1,16 @@
 """DC-motor callback (Eqs. 1-3) against its closed form and against MuJoCo's native dcmotor."""
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
 
-from conftest import PropController
+from conftest import ConstantVoltage, PropController
 from wmr_sim import actuation
 from wmr_sim.loop import run_closed_loop
-from wmr_sim.params import DEFAULT, MotorParams
+from wmr_sim.params import DEFAULT, FrictionParams, MotorParams
 from wmr_sim.plants import MujocoPlant
 from wmr_sim.setpoints import step
 
@@ -76,7 +78,6 @@ NATIVE_TOL_RAD = 4e-3
 
 
 def _open_loop(timestep, actuation):
-    from conftest import ConstantVoltage
     plant = MujocoPlant(timestep=timestep, actuation=actuation)
     return run_closed_loop(plant, [ConstantVoltage(6.0), ConstantVoltage(6.0)], np.zeros(101))
 
@@ -109,3 +110,73 @@ def test_inductance_option_changes_little_and_energy_is_consistent():
                           [PropController(4.0), PropController(4.0)], r)
     assert np.max(np.abs(base.theta - ind.theta)) < 0.02
     assert ind.energy[-1, 0] == pytest.approx(base.energy[-1, 0], rel=0.05)
+
+
+def _free_wheel(spec):
+    """No floor contact and no gravity, a frame of 1e6 kg and 1e6 kg m^2: the wheel spins against its
+    own inertia only (the frame's reaction, J_wheel / I_frame ~ 2e-9, is negligible)."""
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    f = spec.body("frame")
+    f.explicitinertial = True
+    f.mass = 1e6
+    f.inertia = [1e6, 1e6, 1e6]
+
+
+def _free_wheel_step_current(use_inductance: bool, U: float, dt: float, duration: float):
+    """Current [A] and speed [rad/s] of the left wheel after each physics step of a voltage step U at t = 0."""
+    from wmr_sim.plants import Sample
+    p = DEFAULT.with_(motor=MotorParams(use_inductance=use_inductance),
+                      friction=FrictionParams(compensation_v=0.0))         # no Coulomb friction either
+    plant = MujocoPlant(p, timestep=dt, edit=_free_wheel, settle=0.0)
+    m, dof = plant.model, plant.index.wheel_dof[0]
+    # J: the wheel joint's entry of the compiled mass matrix (wheel spin inertia + armature).
+    d2 = mujoco.MjData(m)
+    mujoco.mj_forward(m, d2)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d2, M)
+    J = float(M[dof, dof])
+    n = int(round(duration / dt))
+    out = Sample(n)
+    with plant.session():
+        plant.set_voltage(U, U)
+        for k in range(n):
+            plant.advance(1)
+            plant.sample(out, k)
+    return dt * np.arange(1, n + 1), out.current[:, 0], out.omega[:, 0], J
+
+
+def test_inductance_current_follows_the_two_pole_closed_form_on_a_free_wheel():
+    """Armature R-L circuit with back-EMF driving the free wheel, a voltage step U from rest.
+
+    Model (the paper's Eqs. 1-3 with L kept; the armature-controlled DC motor of any control text,
+    e.g. Franklin, Powell & Emami-Naeini, Feedback Control of Dynamic Systems, ch. 2):
+        L di/dt = U - R i - Kb w,    J dw/dt = Km i - B w,    i(0) = w(0) = 0.
+    Laplace, by hand: I(s) = U (J s + B) / (L J s (s - s1) (s - s2)), s1, s2 the roots of
+        s^2 + (R/L + B/J) s + (R B + Km Kb) / (L J) = 0,
+    and by residues
+        i(t) = U/(L J) [B/(s1 s2) + (J s1 + B) e^{s1 t} / (s1 (s1 - s2)) + (J s2 + B) e^{s2 t} / (s2 (s2 - s1))],
+        w(t) = U Km/(L J) [1/(s1 s2) + e^{s1 t} / (s1 (s1 - s2)) + e^{s2 t} / (s2 (s2 - s1))].
+    With J = 1.98e-3 kg m^2: s1 = -35.5 1/s (mechanical), s2 = -1060.5 1/s (electrical, ~L/R), so the
+    current rises over ~1 ms to a peak of 2.46 A at 3.4 ms, below the 2.67 A = U/R it jumps to at once
+    when L is neglected. Measured: max |i - i(t)| = 1.2e-5 A at dt = 10 us (the callback holds the
+    speed over each step: first order in dt); tolerance 2e-4 A, 0.1 % of the 2.46 A peak.
+    """
+    L = DEFAULT.motor.L
+    assert L == pytest.approx(4.115e-3)                       # paper, Fig. 4
+    U, dt = 12.0, 1e-5
+    t, i, w, J = _free_wheel_step_current(True, U, dt, 0.05)
+    assert J == pytest.approx(2.1e-4 + 1.77e-3, rel=1e-9)      # Table 1 wheel spin inertia + armature (MJCF)
+    a, b = R / L + B / J, (R * B + KM * KB) / (L * J)
+    disc = math.sqrt(a * a - 4 * b)
+    s1, s2 = (-a + disc) / 2, (-a - disc) / 2
+    assert s1 == pytest.approx(-35.54, abs=0.01) and s2 == pytest.approx(-1060.5, abs=0.1)
+    e1, e2 = np.exp(s1 * t), np.exp(s2 * t)
+    i_ref = U / (L * J) * (B / (s1 * s2) + (J * s1 + B) * e1 / (s1 * (s1 - s2)) + (J * s2 + B) * e2 / (s2 * (s2 - s1)))
+    w_ref = U * KM / (L * J) * (1 / (s1 * s2) + e1 / (s1 * (s1 - s2)) + e2 / (s2 * (s2 - s1)))
+    assert i_ref.max() == pytest.approx(2.46, abs=0.01) and t[i_ref.argmax()] == pytest.approx(3.4e-3, abs=1e-4)
+    assert np.max(np.abs(i - i_ref)) < 2e-4
+    assert np.max(np.abs(w - w_ref)) < 1e-3 * np.max(w_ref)
+    # Without the option the current jumps to U/R at the first step: far from the R-L rise.
+    _, i0, _, _ = _free_wheel_step_current(False, U, dt, 0.002)
+    assert i0[0] == pytest.approx(U / R, rel=1e-3) and i0[0] - i_ref[0] > 2.0
