@@ -9,6 +9,7 @@ import pytest
 
 from conftest import ConstantVoltage, PropController
 from wmr_sim import actuation
+from wmr_sim.errors import ConfigError
 from wmr_sim.loop import run_closed_loop
 from wmr_sim.params import DEFAULT, FrictionParams, MotorParams
 from wmr_sim.plants import MujocoPlant
@@ -60,6 +61,85 @@ def test_callback_is_installed_only_inside_the_block_and_restored():
         assert mujoco.get_mjcb_control() is other
     finally:
         mujoco.set_mjcb_control(None)
+
+
+class _FailsAtSample(ConstantVoltage):
+    """Drives 3 V, then raises from inside the closed loop (the plant's session is open)."""
+
+    def __init__(self, k_fail: int):
+        super().__init__(3.0)
+        self.k, self.k_fail = 0, k_fail
+
+    def step(self, y, r):
+        self.k += 1
+        if self.k > self.k_fail:
+            raise RuntimeError("controller failed mid-run")
+        return self.u
+
+
+def _featherweight_wheels(spec):
+    for n in ("left_wheel", "right_wheel"):
+        spec.joint(n).armature = 0.0
+        b = spec.body(n)
+        b.mass = 1e-6
+        b.inertia = [1e-12, 1e-12, 1e-12]
+
+
+@pytest.mark.parametrize("how", ["controller raises", "simulation diverges"])
+def test_control_callback_and_warning_handler_are_restored_after_an_exception_in_a_run(how):
+    """Both are process-global MuJoCo slots: a run that ends in an exception must hand back the ones it found."""
+    from wmr_sim.errors import SimulationDiverged
+
+    calls, messages = [], []
+
+    def other_control(m, d):
+        calls.append(1)
+
+    def other_warning(msg):
+        messages.append(msg)
+
+    mujoco.set_mjcb_control(other_control)
+    mujoco.set_mju_user_warning(other_warning)
+    try:
+        if how == "controller raises":
+            plant = MujocoPlant(settle=0.0)
+            ctrl, err, ref, kw = [_FailsAtSample(20), _FailsAtSample(20)], RuntimeError, np.zeros(50), {}
+        else:   # MuJoCo raises a BADQACC warning inside mj_step, the plant turns it into SimulationDiverged
+            plant = MujocoPlant(timestep=0.05, edit=_featherweight_wheels, settle=0.0)
+
+            class BangBang(ConstantVoltage):
+                def step(self, y, r):
+                    return 12.0 if int(r[0]) % 2 else -12.0
+            ctrl, err = [BangBang(0.0, ts=0.05), BangBang(0.0, ts=0.05)], SimulationDiverged
+            ref, kw = np.arange(100) // 3, {"control_period": 0.05}
+        calls.clear()
+        with pytest.raises(err) as e:
+            run_closed_loop(plant, ctrl, ref, **kw)
+        if how == "simulation diverges":
+            # The warning went to the plant's handler during the run (its message is in the error),
+            # not to the handler installed before.
+            assert "BADQACC" in str(e.value) and plant._messages and not messages
+        assert calls == []                                 # the run used the plant's callback, not ours
+        assert mujoco.get_mjcb_control() is other_control
+        assert mujoco.get_mju_user_warning() is other_warning
+    finally:
+        mujoco.set_mjcb_control(None)
+        mujoco.set_mju_user_warning(None)
+
+
+@pytest.mark.parametrize("friction, motor, named", [
+    (FrictionParams(stiction=True), MotorParams(), "stiction=True"),
+    (FrictionParams(), MotorParams(use_inductance=True), "use_inductance=True"),
+    (FrictionParams(stiction=True), MotorParams(use_inductance=True), "stiction=True"),
+])
+def test_native_actuation_refuses_stiction_and_inductance(friction, motor, named):
+    """MuJoCo's native dcmotor has neither option: refused, the message naming both and the way out."""
+    with pytest.raises(ConfigError) as e:
+        MujocoPlant(DEFAULT.with_(friction=friction, motor=motor), actuation="native", settle=0.0)
+    msg = str(e.value)
+    assert "stiction" in msg and "inductance" in msg and named in msg and "actuation='callback'" in msg
+    # The same options on the callback path are accepted.
+    MujocoPlant(DEFAULT.with_(friction=friction, motor=motor), settle=0.0)
 
 
 def test_steady_speed_per_volt_closed_form():
