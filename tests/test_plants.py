@@ -1,8 +1,6 @@
 """Sensors, the linear plant, the closed-loop runner and their bad inputs."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -13,20 +11,22 @@ from wmr_sim.params import DEFAULT, OdometerParams
 from wmr_sim.plants import LinearPlant, MujocoPlant
 from wmr_sim.setpoints import ramp, step
 
-# One odometer count in wheel angle: 2 pi / 1440 * r_odo / r_wheel, r_odo = 1440 * 0.082 mm / (2 pi).
-COUNT_RAD = 2 * math.pi / 1440 * (1440 * 0.082e-3 / (2 * math.pi)) / 0.05   # = 0.082e-3 / 0.05
+# One odometer count in wheel angle, by hand: a count is 0.082 mm of ground travel (paper, section 2);
+# the driven wheel (radius 0.05 m, Table 1 / MJCF) turns 0.082e-3 / 0.05 = 1.64e-3 rad over that distance.
+COUNT_RAD = 1.64e-3
 
 
 @pytest.mark.parametrize("u", [3.0, -3.0])
 def test_counts_are_signed_integers_at_1440_per_rev(u):
-    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(u), ConstantVoltage(u)], np.zeros(101))
+    plant = MujocoPlant()
+    assert plant.count_rad == pytest.approx(COUNT_RAD, rel=1e-12)     # the code's count against the hand value
+    tr = run_closed_loop(plant, [ConstantVoltage(u), ConstantVoltage(u)], np.zeros(101))
     assert tr.counts.dtype.kind == "i"
     assert np.sign(tr.counts[-1, 0]) == np.sign(u) and np.sign(tr.counts[-1, 1]) == np.sign(u)
     # Monotone in the direction of travel.
     assert np.all(np.sign(u) * np.diff(tr.counts[:, 0]) >= 0)
-    # Output = counts * one count of wheel angle; one count = 1.64e-3 rad.
-    assert COUNT_RAD == pytest.approx(1.64e-3, abs=1e-5)
-    assert np.allclose(tr.y, tr.counts * COUNT_RAD)
+    # Output = counts * one count of wheel angle (1.64e-3 rad, by hand above).
+    assert np.allclose(tr.y, tr.counts * COUNT_RAD, rtol=1e-12, atol=0)
     # The estimate follows the true wheel angle (no slip at 3 V) to within two counts.
     assert np.max(np.abs(tr.y - tr.theta)) < 2 * COUNT_RAD
     # And the robot moved forward for u > 0 (x) by wheel radius * angle.
