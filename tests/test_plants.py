@@ -63,6 +63,31 @@ def test_linear_plant_step_matches_analytic_solution():
         assert np.all(tr.voltage == U)
 
 
+@pytest.mark.parametrize("U, expected", [
+    # theta(t) = K U (t - tau (1 - exp(-t / tau))), K = 1.715, tau = 0.09 (Eq. 5), in counts of 1.64e-3 rad,
+    # rounded to the nearest count, by hand:
+    #   U = 1 V:    t = 0.05 s: 0.019959 rad = 12.170 counts -> 12;  0.1 s: 0.067961 rad = 41.440 -> 41;
+    #               0.5 s: 0.70375 rad = 429.11 -> 429;               1.0 s: 1.56065 rad = 951.62 -> 952.
+    #   U = -0.5 V: half of those, negative: -6.085 -> -6, -20.720 -> -21, -214.56 -> -215, -475.81 -> -476.
+    (1.0, {5: 12, 10: 41, 50: 429, 100: 952}),
+    (-0.5, {5: -6, 10: -21, 50: -215, 100: -476}),
+])
+def test_linear_plant_quantised_output_is_on_the_count_grid(U, expected):
+    plant = LinearPlant(quantise=True)
+    assert plant.count_rad == pytest.approx(COUNT_RAD, rel=1e-12)
+    tr = run_closed_loop(plant, [ConstantVoltage(U), ConstantVoltage(U)], np.zeros(101))
+    for k, c in expected.items():
+        assert tr.counts[k, 0] == c and tr.counts[k, 1] == c, (k, tr.counts[k])
+        assert tr.y[k, 0] == pytest.approx(c * COUNT_RAD, rel=1e-12)
+    assert tr.counts.dtype.kind == "i"
+    assert np.array_equal(tr.y, tr.counts * plant.count_rad)              # every sample on the grid
+    assert np.max(np.abs(tr.y - tr.theta)) <= 0.5 * COUNT_RAD * (1 + 1e-12)   # nearest count
+    # The true angle is not quantised; without quantise the output is the true angle.
+    plain = run_closed_loop(LinearPlant(), [ConstantVoltage(U), ConstantVoltage(U)], np.zeros(101))
+    assert np.array_equal(plain.theta, tr.theta) and np.array_equal(plain.y, plain.theta)
+    assert np.all(plain.counts == 0) and LinearPlant().count_rad == 0.0
+
+
 def test_reference_preview_is_the_next_na_samples_held_at_the_end():
     seen = []
 
