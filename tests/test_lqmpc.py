@@ -112,12 +112,47 @@ def test_nc1_is_suboptimal_but_close():
     assert c1.step(0.0, rprev) == pytest.approx(c18.step(0.0, rprev), abs=0.05)
 
 
-def test_mcas_rows_and_invariance(lq40):
+def test_mcas_rows_against_an_independent_minimal_representation(lq40):
+    """The MCAS rows for n_c = 40 against a brute-force computation that shares nothing with the code's.
+
+    The code adds rows K_Z Psi^j one at a time until an LP shows the next one implied (Gilbert-Tan), then
+    drops redundant rows one by one (HiGHS simplex, presolve off). Here instead: all rows j = 0..j*+60 at
+    once, and each one tested for redundancy against all the others by the interior-point LP
+    (HiGHS IPM). The rows that are not implied must be exactly the code's, and none beyond j* may be
+    needed (finite determination). The paper reports 274 rows of t for this case; ours, in deviation
+    coordinates, has 110 (docs/controllers.md, "MCAS size", explains the difference): the paper's
+    number is not a reference this code can meet, so the test does not compare with it.
+    """
+    from scipy.optimize import linprog
+
+    mc = lq40.mcas
+    F, t = mc["F"], mc["t"]
+    Psi, KZ = lq40.design["Psi"], lq40.design["KZ"]
+    nz = 2 + 40 + 17
+    assert F.shape[1] == nz and len(t) == F.shape[0] and np.all(t == 12.0)
+    J = mc["steps"] + 60
+    H = [np.asarray(KZ, float)]
+    for _ in range(J):
+        H.append(H[-1] @ Psi)
+    H = np.array(H)
+    needed = []
+    for j in range(J + 1):
+        others = np.delete(H, j, axis=0)
+        res = linprog(-H[j], A_ub=np.vstack([others, -others]), b_ub=np.full(2 * J, 12.0),
+                      bounds=[(None, None)] * nz, method="highs-ipm")
+        assert res.status in (0, 3), res.message
+        if res.status == 3 or -res.fun > 12.0 * (1 + 1e-6):    # unbounded or above 12 V: not implied
+            needed.append(j)
+    assert needed == list(range(len(needed))) and needed[-1] < mc["steps"]
+    assert mc["j"].tolist() == needed
+    assert F.shape[0] == 2 * len(needed)
+    np.testing.assert_allclose(F, np.vstack([H[needed], -H[needed]]), rtol=1e-9, atol=1e-12)
+
+
+def test_mcas_invariance(lq40):
     mc = lq40.mcas
     F, t = mc["F"], mc["t"]
     nz = 2 + 40 + 17
-    assert F.shape[1] == nz and len(t) == F.shape[0] and F.shape[0] % 2 == 0
-    print(f"\nMCAS n_c=40: {F.shape[0]} rows of t (paper: 274), Gilbert-Tan steps {mc['steps']}")
     Psi, KZ = lq40.design["Psi"], lq40.design["KZ"]
     rng = np.random.default_rng(0)
     for _ in range(40):
