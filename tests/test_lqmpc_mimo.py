@@ -267,8 +267,9 @@ def test_braking_one_wheel_on_mujoco_coupled_holds_heading():
 
     The coupled law corrects the heading with both motors: its peak |heading error| is
     clearly below that of two decoupled laws. With the output observer (the coupling alone) the
-    distance tracking is the same; the default input observer also rejects the torque on the
-    distance.
+    distance tracking is the same; the input observer (the default, asserted below) also rejects
+    the torque on the distance. Both observers are named explicitly, so no claim depends on the
+    default.
     """
     plant = MujocoPlant()
     ref = setpoints.trapezoid(distance=20.0, v_max=5.0, a_max=10.0, t0=0.5, duration=7.0)
@@ -277,7 +278,9 @@ def test_braking_one_wheel_on_mujoco_coupled_holds_heading():
     dist = np.zeros((n, 2))
     dist[(t >= 2.0) & (t < 3.5), 0] = -0.3
     res = {}
-    for name, ctrl in (("decoupled", [build("lqmpc"), build("lqmpc")]), ("coupled", build("lqmpc-mimo")),
+    assert controllers.defaults("lqmpc-mimo")["observer"] == "input"    # the docstring's "default"
+    for name, ctrl in (("decoupled", [build("lqmpc"), build("lqmpc")]),
+                       ("coupled", build("lqmpc-mimo", {"observer": "input"})),
                        ("coupled-output", build("lqmpc-mimo", {"observer": "output"}))):
         tr = run_closed_loop(plant, ctrl, ref, disturbance=dist)
         s_err = 0.5 * (tr.y[:, 0] + tr.y[:, 1]) - ref
@@ -291,8 +294,7 @@ def test_braking_one_wheel_on_mujoco_coupled_holds_heading():
     assert h_out < 0.7 * h_dec                        # the coupling alone already helps
     assert abs(s_out - s_dec) <= 0.05 * s_dec         # ... with the distance tracked the same
     assert s_cpl <= s_dec                             # input observer: distance no worse
-    if controllers.defaults("lqmpc-mimo")["observer"] == "input":
-        assert h_cpl < h_out                          # and the heading better than the coupling alone
+    assert h_cpl < h_out                              # input observer: heading better than the coupling alone
     assert f_cpl < 0.01 and f_dec < 0.01 and f_out < 0.01 and u_cpl <= 12.0
 
 
@@ -396,19 +398,20 @@ def test_output_observer_zero_coupling_still_equals_two_siso_laws():
 def test_patch_on_mujoco_coupled_default_beats_decoupled_laws():
     """experiments/beyond.py friction patch (0.3 N m on the left wheel for 1 s, 2 m straight move).
 
-    The coupled law (default observer) beats the decoupled LQ-MPC; with the input observer it also
-    beats the decoupled GPC, the best decoupled law on this scenario (GPC computed here).
+    The coupled law with either observer beats the decoupled LQ-MPC; with the input observer (the
+    default, asserted here rather than skipped on) it also beats the decoupled GPC, the best
+    decoupled law on this scenario (GPC computed here). Both observers are named explicitly.
     """
     from experiments import beyond
+    assert controllers.defaults("lqmpc-mimo")["observer"] == "input"
     plant = MujocoPlant()
     peak = {}
-    for key, case, keys in (("coupled", "lqmpc-mimo", {}),
+    for key, case, keys in (("coupled-output", "lqmpc-mimo", {"lqmpc-mimo.observer": "output"}),
                             ("coupled-input", "lqmpc-mimo", {"lqmpc-mimo.observer": "input"}),
                             ("lqmpc", "lqmpc", {}), ("gpc", "gpc", {})):
         tr = beyond.disturbance_run(case, "patch", plant, **keys)
         peak[key] = beyond.disturbance_metrics(tr, plant)["max_heading_error_deg"]
     print(f"\npeak heading error [deg]: {peak}")
-    assert peak["coupled"] < 0.7 * peak["lqmpc"]
+    assert peak["coupled-output"] < 0.7 * peak["lqmpc"]
+    assert peak["coupled-input"] < 0.7 * peak["lqmpc"]
     assert peak["coupled-input"] < peak["gpc"] < peak["lqmpc"]
-    if controllers.defaults("lqmpc-mimo")["observer"] == "input":
-        assert peak["coupled"] < peak["gpc"]
