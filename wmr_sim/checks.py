@@ -143,7 +143,7 @@ def _check(name: str, table, source: str, aliases: dict) -> Check:
     if not expect:
         raise ConfigError(f"{where}: expected at least one expect.<metric> = {{ min = ..., max = ... }}")
     doc = {"base": base_raw, "random": _nest(rnd_raw)}
-    base, _, random, samples = parse_doc_runs(doc, where, aliases)
+    base, _, random, samples = parse_doc_runs(doc, where, aliases, {"base": "", "random": "random."})
     spec = Spec(name=name, seed=seed, base=base, random=random, samples=samples, source=where, aliases=aliases)
     check_tuning_owners(list(base) + list(random), spec.controllers, aliases, where, "check")
     runs = expand(spec)

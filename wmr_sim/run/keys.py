@@ -307,6 +307,7 @@ def _in_range(p: Param, v, where: str):
         lo = "-inf" if p.lo is None else f"{p.lo:g}"
         rng = f"{'(' if p.lo_open else '['}{lo}, {'inf' if p.hi is None else format(p.hi, 'g')}]"
         unit = p.unit or (p.why if p.why and " " not in p.why else "")
+        unit = "" if unit == "-" else unit
         why = p.why if " " in p.why else ""
         raise ConfigError(f"{where}: expected a value in {rng}{f' {unit}' if unit else ''}, got {v:g}"
                           + (f" (bound: {why})" if why else ""))

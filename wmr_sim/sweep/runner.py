@@ -62,6 +62,8 @@ MAX_BATCH = 16
 BATCHES_PER_WORKER = 4
 #: Seconds to wait for a dask scheduler at dask://HOST:PORT before giving up.
 CONNECT_TIMEOUT_S = 5.0
+#: Worker processes at most: 4 per CPU (a worker is a process of about 150 MB, MuJoCo and numpy loaded).
+WORKERS_MAX = 4 * (os.cpu_count() or 1)
 
 
 # -- executors --------------------------------------------------------------------------------------
@@ -211,8 +213,10 @@ def _accepts_n_workers(client) -> bool:
 
 def make_executor(executor: str, workers: int | None):
     kind, address = parse_executor(executor)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ConfigError(f"--workers: expected an integer >= 1, got {workers!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+                                or workers > WORKERS_MAX):
+        raise ConfigError(f"--workers: expected an integer in [1, {WORKERS_MAX}] (each worker is a process of "
+                          f"about 150 MB; this machine has {os.cpu_count()} CPUs), got {workers!r}")
     if kind == "inline":
         return _Inline()
     if kind == "local":

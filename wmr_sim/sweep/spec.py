@@ -230,8 +230,12 @@ def check_controller(v, aliases: dict, where: str) -> str:
     return RunDef._check_controller(v, aliases, where)
 
 
-def parse_doc_runs(doc: dict, source: str, aliases: dict, samples_ok: bool = True) -> tuple[dict, dict, dict, int]:
-    """The ``base``, ``grid``, ``random`` tables and ``samples`` of a spec-like document, checked."""
+def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = None) -> tuple[dict, dict, dict, int]:
+    """The ``base``, ``grid``, ``random`` tables and ``samples`` of a spec-like document, checked.
+
+    ``labels`` names the tables in messages (default ``[base] ``, ``[grid] ``, ``[random] ``).
+    """
+    lab = {"base": "[base] ", "grid": "[grid] ", "random": "[random] ", **(labels or {})}
     base, grid, random = {}, {}, {}
 
     def param(path, where):
@@ -243,11 +247,11 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, samples_ok: bool = Tru
         return check_controller(v, aliases, where) if path == "controller" else check_value(p, v, where)
 
     for path, v in flatten(doc.get("base", {})).items():
-        where = f"{source}: [base] {path}"
+        where = f"{source}: {lab['base']}{path}"
         base[path] = value(param(path, where), path, v, where)
 
     for path, v in flatten(doc.get("grid", {})).items():
-        where = f"{source}: [grid] {path}"
+        where = f"{source}: {lab['grid']}{path}"
         p = param(path, where)
         if not isinstance(v, list):
             raise ConfigError(f"{where}: expected a list of values, got {v!r} ({_tname(v)})")
@@ -268,7 +272,7 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, samples_ok: bool = Tru
     rnd = dict(doc.get("random", {}))
     samples = rnd.pop("samples", None)
     for path, v in flatten(rnd, "", lambda p, d: p in parameters() or _is_dist(d)).items():
-        where = f"{source}: [random] {path}"
+        where = f"{source}: {lab['random']}{path}"
         if path == "controller":
             raise ConfigError(f"{where}: the controller cannot be drawn at random; list them in [grid] controller")
         p = param(path, where)
@@ -278,10 +282,11 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, samples_ok: bool = Tru
         random[path] = _parse_dist(path, p, v, where)
     if samples is None:
         if random:
-            raise ConfigError(f"{source}: [random] samples: expected the number of draws (an integer >= 1); "
+            raise ConfigError(f"{source}: {lab['random']}samples: expected the number of draws (an integer >= 1); "
                               f"missing")
     elif isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ConfigError(f"{source}: [random] samples: expected an integer >= 1, got {samples!r} ({_tname(samples)})")
+        raise ConfigError(f"{source}: {lab['random']}samples: expected an integer >= 1, got {samples!r} "
+                          f"({_tname(samples)})")
     return base, grid, random, int(samples or 0)
 
 
