@@ -1,5 +1,10 @@
 """The paper's figures (experiments/figures.py): every figure runs, saves a real PNG and returns
-finite numbers, and the physics the figures claim is checked here by independent runs.
+finite numbers, and the physics the figures claim is checked here.
+
+Outside references where there is one: the paper's tables and phase margin, python-control's ZOH
+simulation of G(s) for the GPC predictions (Fig. 10), the tyre's traction limit for the slip of
+Fig. 16. Tests that rerun the figure's own code say so in their docstring: they check that the
+figure reports what its runs give, not that the runs are right.
 
 References: Huynh, Verlinden, Vande Wouwer (2017), Figs. 5-23 and Table 4.
 """
@@ -83,7 +88,10 @@ def test_png_numbers_and_comment(results, fid):
 
 
 def test_deterministic(tmp_path):
-    """Two runs of the same figure give identical numbers (no randomness)."""
+    """Two runs of the same figure give identical numbers (no randomness).
+
+    A determinism check only: the same function twice, so it says nothing about the numbers being right.
+    """
     a = figures.fig13(tmp_path)
     b = figures.fig13(tmp_path)
     assert a["numbers"] == b["numbers"] and a["comment"] == b["comment"]
@@ -123,10 +131,31 @@ def test_fig10_one_step_prediction_is_exact_on_the_design_model():
         assert pred[k]["u"][0] == pytest.approx(tr.u[k, 0], abs=1e-9)
 
 
-def test_fig10_gap(results):
+def test_fig10_predictions_against_an_independent_simulation_of_the_model(results):
+    """Fig. 10's open-loop predictions against python-control's ZOH simulation of G(s) (Eq. 5).
+
+    Outside reference: ``control.c2d`` and ``control.forced_response`` of K / (s (tau s + 1)) from the
+    plant's state at sample k (angle, speed) with the inputs the GPC predicts (held after n_u = 1),
+    not the GPC's CARIMA predictor. The figure's gap is the RMS of that prediction minus the closed loop.
+    Measured: the two predictions agree to 4e-12 rad.
+    """
+    import control as ct
     n = results["by_id"]["fig10"]["numbers"]
-    assert n["ny"] == 28
-    assert 0 < n["rms_gap_at_step_rad"] < 1.0
+    assert n["ny"] == 28 and n["nu"] == 1
+    k0 = n["step_sample"]
+    tr, pred = figures._gpc_with_predictions(None, [k0 - 18, k0])
+    G = ct.ss([[0.0, 1.0], [0.0, -1.0 / 0.09]], [[0.0], [K_PAPER_EQ5 / 0.09]], [[1.0, 0.0]], [[0.0]])
+    Gd = ct.c2d(G, 0.01, method="zoh")
+    for k in (k0 - 18, k0):
+        p = pred[k]
+        assert len(p["y"]) == 28 and np.all(p["u"] == p["u"][0])            # n_u = 1: input held
+        sim = ct.forced_response(Gd, U=np.r_[p["u"], p["u"][-1]], X0=[tr.theta[k, 0], tr.omega[k, 0]])
+        y_model = np.asarray(sim.outputs)[1:29]
+        np.testing.assert_allclose(p["y"], y_model, rtol=0, atol=1e-9)
+        gap = float(np.sqrt(np.mean((y_model - tr.y[k + 1:k + 29, 0]) ** 2)))
+        key = "rms_gap_at_step_rad" if k == k0 else "rms_gap_first_seen_rad"
+        assert n[key] == pytest.approx(gap, rel=1e-6)
+    assert n["rms_gap_at_step_rad"] > 0.05             # n_u = 1 holds the input: the prediction departs
 
 
 def test_fig11_short_horizon_diverges(results):
@@ -134,8 +163,9 @@ def test_fig11_short_horizon_diverges(results):
     ny_bad = n["ny_unstable_shown"]
     assert ny_bad is not None and ny_bad < 28
     assert n["per_ny"][str(ny_bad)]["unstable"] and not n["per_ny"]["28"]["unstable"]
-    # Independent run: the linear loop without the 12 V bound over 20 s exceeds 10x the 1 rad set point,
-    # with a growing error envelope.
+    # A time-domain check of the figure's pole-based verdict (the same controller code, so not independent
+    # of it): the linear loop without the 12 V bound over 20 s exceeds 10x the 1 rad set point, with a
+    # growing error envelope.
     ref = setpoints.step(1.0, 1.0, 20.0)
     tr = _run("gpc", LinearPlant(), {"ny": ny_bad, "umax": 1e6}, ref)
     y, t = tr.y[:, 0], tr.t
@@ -148,11 +178,17 @@ def test_fig11_short_horizon_diverges(results):
 
 
 def test_fig12_cost_against_na(results):
+    """Fig. 12's claims on J(n_a), and its bookkeeping.
+
+    The recomputation below is NOT independent: it reruns the figure's runs and sums Eq. (19), as typed
+    from the paper (e^2 + lambda du^2 over the run), exactly as the figure does; it checks that the
+    figure reports the cost of its runs, not that the runs are right.
+    """
     n = results["by_id"]["fig12"]["numbers"]
     J = dict(zip(n["na"], n["J"]))
     assert J[18] < J[0]
     assert n["argmin_na"] > 18                         # the paper picks n_a before J settles
-    # Independent recomputation of Eq. (19) over the closed-loop run for n_a = 0 and 18.
+    # Eq. (19) summed over the closed-loop run for n_a = 0 and 18 (same formula as the figure's).
     ref = setpoints.step(1.0, 1.0, 4.0)
     for na in (0, 18):
         tr = _run("gpc", LinearPlant(), {"na": na}, ref)
@@ -162,6 +198,8 @@ def test_fig12_cost_against_na(results):
 
 
 def test_fig13_overshoot_grows_with_nu(results):
+    """The paper's trend (overshoot grows with n_u, none at n_u = 1); the rerun at n_u = 8 is the figure's
+    own code again (not independent): it checks the figure reports its run."""
     n = results["by_id"]["fig13"]["numbers"]
     ov = n["overshoot_pct"]
     assert all(b >= a for a, b in zip(ov, ov[1:]))
@@ -175,14 +213,33 @@ def test_fig14_larger_lambda_softer_input(results):
     assert all(b <= a for a, b in zip(umax, umax[1:]))
 
 
+COUNT_RAD = 0.082e-3 / 0.05      # one odometer count of wheel angle [rad]: 0.082 mm over a 0.05 m wheel
+
+
 def test_fig16_constrained_not_worse_than_unconstrained(results):
+    """Fig. 16 on MuJoCo: constrained GPC not worse; the wheels slip at 12 V, the odometers do not.
+
+    Slip, from physics (by hand): at 12 V from rest a wheel gives Km U / R - 0.078 = 1.34 N m; rolling
+    without slip it would accelerate J = (M/2) r^2 + J_wheel + armature = 6.14e-3 kg m^2 (M = 3.32 kg,
+    r = 0.05 m) at 219 rad/s^2, which takes a ground force (M/2) r * 219 = 18 N per wheel. The tyre
+    carries at most mu N = 0.8 x ~15 N = 12 N: the wheel must slip. With mu = 2 it could carry 30 N
+    and must roll. So: with mu = 0.8 the wheel-odometer difference must far exceed what quantisation
+    (half a count) and the odometer mechanism give, measured on the same run with mu = 2 (rolling):
+    257 counts against 17 measured. The rerun of the constrained law is the figure's own code (not
+    independent): it checks the figure reports its run.
+    """
+    from wmr_sim.run.simulate import make_edit
     n = results["by_id"]["fig16"]["numbers"]["mujoco"]
     c, u = n["constrained"], n["unconstrained"]
     assert c["overshoot_odometer_pct"] <= u["overshoot_odometer_pct"]
-    assert c["peak_slip_rad"] > 0.0                  # slip shows at 12 V
-    # Independent MuJoCo run of the constrained law: small odometer overshoot; the wheels slip (the
-    # odometers do not), so the true wheel angle overshoots more than the odometer.
-    tr = _run("gpc", MujocoPlant(), {"constrained": True}, setpoints.step(30.0, 1.0, 6.0))
+    ref = setpoints.step(30.0, 1.0, 6.0)
+    rolling = _run("gpc", MujocoPlant(edit=make_edit({"tyre_friction": 2.0})), {"constrained": True}, ref)
+    no_slip = float(np.max(np.abs(rolling.theta[:, 0] - rolling.y[:, 0])))
+    assert c["peak_slip_rad"] > 100 * COUNT_RAD               # far above quantisation (0.5 count)
+    assert c["peak_slip_rad"] > 5 * no_slip                   # and above the rolling robot's difference
+    # The constrained law: small odometer overshoot; the wheels slip (the odometers do not), so the
+    # true wheel angle overshoots more than the odometer.
+    tr = _run("gpc", MujocoPlant(), {"constrained": True}, ref)
     ov = overshoot_pct(tr.y[:, 0], 30.0)
     assert ov == pytest.approx(c["overshoot_odometer_pct"], abs=1e-9)
     assert ov < 1.0
