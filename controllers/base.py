@@ -58,12 +58,15 @@ class Controller(ABC):
         self.ts = float(self.model.ts)
 
 
-def saturate(u: float, umax: float, y, r_k) -> float:
-    """``u`` limited to [-umax, umax]; :class:`NonFiniteError` if it is nan (a non-finite ``y`` or ``r_k``)."""
+def saturate(u: float, umax: float, y, r_preview) -> float:
+    """``u`` limited to [-umax, umax]; :class:`NonFiniteError` if it is nan (a non-finite ``y`` or reference).
+
+    Hot path: ``r_preview`` is only read to word the error.
+    """
     if u > umax:
         return umax
     if u < -umax:
         return -umax
     if u != u:
-        raise NonFiniteError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_k!r}")
+        raise NonFiniteError(f"y, r_preview: expected finite values, got y={y!r}, r_k={r_preview[0]!r}")
     return u

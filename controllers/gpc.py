@@ -401,7 +401,7 @@ class GPC(Controller):
             u = u_prev + du
         else:
             u = self._step_qp(du, u_prev, r_preview)
-        u = saturate(u, um, y, r_preview[0])
+        u = saturate(u, um, y, r_preview)
         du = u - u_prev
         if self._dup:
             for c, v in zip(self._tt, self._dup):      # du~_k = du_k - t1 du~_{k-1} - ... (1/T)

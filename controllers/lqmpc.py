@@ -415,7 +415,7 @@ class LQMPC(Controller):
             u = u_unc
         else:
             u = self._step_qp(x, d, r_preview, u_unc)
-        u = saturate(u, um, y, r_preview[0])
+        u = saturate(u, um, y, r_preview)
         # Independent model driven by the applied input (Eq. 30).
         A, B = self._Ad, self._B
         n = self.n

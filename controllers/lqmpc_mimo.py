@@ -549,8 +549,8 @@ class LQMPCMIMO(Controller):
             us = self._step_qp(x, d0, d1, r_left, r_right, us)
         um = self.umax
         ul, ur = us
-        ul = saturate(ul, um, (y_left, y_right), (r_left[0], r_right[0]))
-        ur = saturate(ur, um, (y_left, y_right), (r_left[0], r_right[0]))
+        ul = saturate(ul, um, y_left, r_left)
+        ur = saturate(ur, um, y_right, r_right)
         # Independent model driven by the applied inputs (Eq. 30); input observer: time update
         # x^_k+1|k = A x^_k|k + B (u_k + d_u,k|k).
         u = (ul, ur) if self.obs is None else (ul + d0, ur + d1)

@@ -111,7 +111,7 @@ class PID(Controller):
         self._d = self._ad * self._d + self._bd * (e - self._e_prev)       # Eq. (6): d_k
         self._e_prev = e
         v = p + self._i + self._d
-        u = saturate(v, self.umax, y, r_preview[0])
+        u = saturate(v, self.umax, y, r_preview)
         self._excess = v - u
         return u
 
