@@ -312,11 +312,16 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
     return c
 
 
+#: Reference samples a controller may ask for at most: 100 s at 100 Hz (the runner extends the set point
+#: by this many samples; the paper's laws ask for 19).
+PREVIEW_MAX = 10_000
+
+
 def _check_instance(name: str, c) -> None:
     pv = getattr(c, "preview", None)
-    if isinstance(pv, bool) or not isinstance(pv, int) or pv < 1:
-        raise ControllerError(f"controller {name!r}: preview: expected an int >= 1 (reference samples asked "
-                              f"for, n_a + 1), got {pv!r}")
+    if isinstance(pv, bool) or not isinstance(pv, int) or not 1 <= pv <= PREVIEW_MAX:
+        raise ControllerError(f"controller {name!r}: preview: expected an int in [1, {PREVIEW_MAX}] (reference "
+                              f"samples asked for, n_a + 1; at most 100 s at 100 Hz), got {pv!r}")
     need = ("reset", "step2") if getattr(c, "mimo", False) else ("reset", "step")
     missing = [m for m in need if not callable(getattr(c, m, None))]
     if missing:

@@ -83,7 +83,19 @@ REGRESSIONS = [
     (["run", "--controller", "builtins:dict"], "preview"),
     (["run", "--controller", "builtins:print"], "builtins:print"),
     (["run", "--controller", "os:sep"], "class"),
+    (["run", "--plant", "linear", "--controller", "fuzz_laws:BigPreview"], "preview"),
+    (["run", "--plant", "linear", "--controller", "fuzz_laws:Raises"], "ZeroDivisionError"),
 ]
+FUZZ_LAWS = """
+class BigPreview:
+    preview = 10 ** 9           # would make the runner extend the set point by 1e9 samples (16 GB)
+    def __init__(self, model): pass
+    def reset(self, y0=0.0, u0=0.0): pass
+    def step(self, y, r): return 0.0
+class Raises(BigPreview):
+    preview = 1
+    def step(self, y, r): return 1 / 0
+"""
 
 
 def _materialise(argv, tmp_path: Path):
@@ -102,7 +114,9 @@ def _materialise(argv, tmp_path: Path):
 
 
 @pytest.mark.parametrize("argv,word", REGRESSIONS, ids=[" ".join(a[:3]) for a, _ in REGRESSIONS])
-def test_regression_cases_are_one_line_exit_2(tmp_path, argv, word):
+def test_regression_cases_are_one_line_exit_2(tmp_path, monkeypatch, argv, word):
+    (tmp_path / "fuzz_laws.py").write_text(FUZZ_LAWS)
+    monkeypatch.syspath_prepend(str(tmp_path))
     argv = _materialise(argv, tmp_path)
     rc, out, err, wall = _run(argv, tmp_path)
     _assert_clean_exit(argv, rc, out, err, wall, tmp_path, allowed=(2,))

@@ -35,7 +35,7 @@ import numpy as np
 from .errors import ConfigError
 from .run.keys import Param, check_value
 from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS
-from .sweep.spec import (Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
+from .sweep.spec import (RUNS_MAX, Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
                          parse_aliases, parse_doc_runs, read_toml)
 
 __all__ = ["Expectation", "Check", "CheckSpec", "load_checks", "parse_checks", "evaluate", "run_checks",
@@ -176,7 +176,12 @@ def parse_checks(doc: dict, source: str = "check spec") -> CheckSpec:
     checks = doc.get("check")
     if not isinstance(checks, dict) or not checks:
         raise ConfigError(f"{source}: expected at least one [check.<name>] table")
-    return CheckSpec([_check(n, t, source, aliases) for n, t in checks.items()], aliases, source)
+    cs = CheckSpec([_check(n, t, source, aliases) for n, t in checks.items()], aliases, source)
+    total = sum(len(c.runs) for c in cs.checks)
+    if total > RUNS_MAX:
+        raise ConfigError(f"{source}: {total} runs in all: expected at most {RUNS_MAX} in one check spec "
+                          f"(as for a sweep); split it")
+    return cs
 
 
 def load_checks(path: str | Path) -> CheckSpec:
