@@ -39,8 +39,12 @@ def test_report_references_existing_figures_and_no_missing_numbers(out):
         assert fig in report
 
 
-def test_results_json_equals_an_independent_rerun(out):
-    """Bit-identical: the report's Table 4 and cornering numbers computed again from scratch."""
+def test_results_json_equals_a_rerun(out):
+    """Bit-identical: the report's Table 4 and cornering numbers computed again from scratch.
+
+    Not independent: the same functions run again, so this checks that the report holds what its runs
+    give, deterministically, not that the numbers are right (see the test against the paper below).
+    """
     from experiments.manoeuvres import cornering_metrics, cornering_setpoints, track
     from experiments.table4 import table4
     from wmr_sim.plants import MujocoPlant
@@ -72,3 +76,25 @@ def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd):
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert 1 <= len(lines) <= 12                               # one line per 10 % at most, no bar
     assert not (tmp_path / "o" / "recordings").exists()
+
+
+def test_report_table4_against_the_paper(out):
+    """Outside reference: the paper's Table 4 (linear-model simulation, 1 rad step), as in its text.
+
+    Rise time within 0.05 s, no overshoot (<= 1 %), the input benefit over PID within 5 points, and
+    the ordering of the peak inputs LQ-MPC < GPC < PID; the MuJoCo rows follow the linear ones.
+    """
+    from experiments.paper import TABLE4
+    res = json.loads((out / "results.json").read_text())
+    lin = res["table4"]["linear"]["rows"]
+    for name, paper in TABLE4.items():
+        assert abs(lin[name]["rise_time_s"] - paper["rise_time_s"]) <= 0.05, (name, lin[name]["rise_time_s"])
+        assert lin[name]["overshoot_pct"] <= 1.0, name
+    peak = {name: lin[name]["max_abs_input_v"] for name in TABLE4}
+    assert peak["lqmpc"] < peak["gpc"] < peak["pid"] == pytest.approx(12.0)
+    for name in ("gpc", "lqmpc"):
+        benefit = 100 * (1 - peak[name] / peak["pid"])
+        assert abs(benefit - TABLE4[name]["input_benefit_pct"]) <= 5.0, (name, benefit)
+    mj = res["table4"]["mujoco"]["rows"]
+    for name in TABLE4:
+        assert abs(mj[name]["rise_time_s"] - lin[name]["rise_time_s"]) <= 0.05, name
