@@ -64,7 +64,7 @@ def test_run_ramp_on_mujoco(capsys):
 
 
 @pytest.mark.parametrize("argv,words", [
-    (["--param", "ny=0"], ["ny", ">= 1", "0"]),
+    (["--param", "ny=0"], ["ny", "[1, 500]", "got 0"]),
     (["--param", "nu=40"], ["nu", "40"]),
     (["--param", "na=-1"], ["na", "-1"]),
     (["--param", "lam=-0.1"], ["lam", "-0.1"]),

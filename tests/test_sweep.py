@@ -350,7 +350,7 @@ controller = "gpc"
 setpoint = { t0 = 0.2, duration = 0.6 }
 [grid]
 gpc.lam = [-1.0, 1.0]
-plant.timestep = [0.001, 0.05]
+plant.timestep = [0.001, 0.01]
 """)
     res = run_sweep(spec, tmp_path / "o", executor="inline", show_progress=False)
     assert (res.ran, res.ok, res.failed) == (4, 1, 3)
@@ -358,8 +358,8 @@ plant.timestep = [0.001, 0.05]
     assert rows[(1.0, 0.001)]["status"] == "ok" and rows[(1.0, 0.001)]["error"] is None
     assert rows[(-1.0, 0.001)]["status"] == "failed" and "lam" in rows[(-1.0, 0.001)]["error"]
     assert "TuningError" in rows[(-1.0, 0.001)]["error"]
-    assert rows[(1.0, 0.05)]["status"] == "failed" and "SimulationDiverged" in rows[(1.0, 0.05)]["error"]
-    assert rows[(1.0, 0.05)]["rise_time_s_left"] is None            # no metrics for a failed run
+    assert rows[(1.0, 0.01)]["status"] == "failed" and "SimulationDiverged" in rows[(1.0, 0.01)]["error"]
+    assert rows[(1.0, 0.01)]["rise_time_s_left"] is None            # no metrics for a failed run
     traces = {p.stem for p in (tmp_path / "o" / "traces").glob("*.npz")}
     assert traces == {rows[(1.0, 0.001)]["run_id"]}
     text = (tmp_path / "o" / "summary.csv").read_text()
