@@ -57,6 +57,21 @@ class Controller(ABC):
         self.model = model if model is not None else discretise()
         self.ts = float(self.model.ts)
 
+    def _use_delay(self, delay_comp, delay) -> None:
+        """``delay_comp``: design for a computation delay of ``delay`` [s] (0 <= delay < ts): the model is
+        discretised again with that input delay (its state augmented with u_{k-1}, see
+        :func:`controllers.models.discretise`), so the law predicts across the delay."""
+        from .errors import TuningError, check_bool, check_real
+        self.delay_comp = check_bool("delay_comp", delay_comp)
+        self.delay = check_real("delay", delay, lo=0.0, unit="s")
+        if self.delay >= self.ts:
+            raise TuningError(f"delay: expected 0 <= delay < ts = {self.ts:g} s, got {self.delay:g}")
+        if self.delay_comp and self.delay > 0.0:
+            try:
+                self.model = self.model.with_delay(self.delay)
+            except ValueError as exc:
+                raise TuningError(f"delay_comp: {exc}") from None
+
 
 def saturate(u: float, umax: float, y, r_preview) -> float:
     """``u`` limited to [-umax, umax]; :class:`NonFiniteError` if it is nan (a non-finite ``y`` or reference).

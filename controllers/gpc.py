@@ -51,7 +51,7 @@ HORIZON_WHY = "at most 500 samples = 5 s, 55 time constants of the plant"
 
 #: Paper defaults (section 5.2) and the 12 V supply; no T-filter (tpole = 0) as in the paper.
 GPC_DEFAULTS = {"ny": 28, "nu": 1, "na": 18, "lam": 1.0, "constrained": False, "umax": 12.0,
-                "dumax": None, "solver": "daqp", "tpole": 0.0, "tord": 1}
+                "dumax": None, "solver": "daqp", "tpole": 0.0, "tord": 1, "delay_comp": False, "delay": 0.0}
 
 
 def carima(model: DiscreteModel) -> tuple[np.ndarray, np.ndarray]:
@@ -278,14 +278,17 @@ class GPC(Controller):
     #: The paper's tuning (section 5.2), the one home of GPC's defaults.
     DEFAULTS = GPC_DEFAULTS
     PARAM_KINDS = {"ny": "int", "nu": "int", "na": "int", "lam": "real", "umax": "real", "constrained": "bool",
-                   "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int"}
+                   "dumax": "real_or_none", "solver": "solver", "tpole": "real", "tord": "int",
+                   "delay_comp": "bool", "delay": "real"}
 
     def __init__(self, model: DiscreteModel | None = None, ny: int = GPC_DEFAULTS["ny"],
                  nu: int = GPC_DEFAULTS["nu"], na: int = GPC_DEFAULTS["na"], lam: float = GPC_DEFAULTS["lam"],
                  constrained: bool = GPC_DEFAULTS["constrained"], umax: float = GPC_DEFAULTS["umax"],
                  dumax: float | None = GPC_DEFAULTS["dumax"], solver: str = GPC_DEFAULTS["solver"],
-                 tpole: float = GPC_DEFAULTS["tpole"], tord: int = GPC_DEFAULTS["tord"], tpoly=None):
+                 tpole: float = GPC_DEFAULTS["tpole"], tord: int = GPC_DEFAULTS["tord"], tpoly=None,
+                 delay_comp: bool = GPC_DEFAULTS["delay_comp"], delay: float = GPC_DEFAULTS["delay"]):
         self._use_model(model)
+        self._use_delay(delay_comp, delay)
         self.ny = check_int("ny", ny, lo=1, hi=HORIZON_MAX, what=HORIZON_WHY)
         self.nu = check_int("nu", nu, lo=1, hi=self.ny, what="1 <= nu <= ny")
         self.na = check_int("na", na, lo=0, hi=HORIZON_MAX, what=HORIZON_WHY)
@@ -349,6 +352,8 @@ class GPC(Controller):
         """Every effective value; the T-filter's (tpole, tord or tpoly) only when a filter is set."""
         p = {"ny": self.ny, "nu": self.nu, "na": self.na, "lam": self.lam, "constrained": self.constrained,
              "umax": self.umax, "dumax": self.dumax, "solver": self.solver, "ts": self.ts}
+        if self.delay_comp:
+            p.update(delay_comp=True, delay=self.delay)
         if self.tpoly is not None:
             p["tpoly"] = self.tpoly
         elif self.tpole > 0.0:

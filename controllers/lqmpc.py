@@ -56,7 +56,8 @@ from .qp import SOLVERS, DenseQP
 __all__ = ["LQMPC", "LQMPC_DEFAULTS", "steady_state_map", "autonomous_model", "mcas", "lqmpc_design"]
 
 #: Paper defaults (section 6.2) and the 12 V supply.
-LQMPC_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "constrained": False, "umax": 12.0, "solver": "daqp"}
+LQMPC_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "constrained": False, "umax": 12.0, "solver": "daqp",
+                  "delay_comp": False, "delay": 0.0}
 
 
 def steady_state_map(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, float]:
@@ -326,13 +327,16 @@ class LQMPC(Controller):
 
     #: The paper's tuning (section 6.2), the one home of LQ-MPC's defaults.
     DEFAULTS = LQMPC_DEFAULTS
-    PARAM_KINDS = {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver"}
+    PARAM_KINDS = {"r": "real", "nc": "int", "na": "int", "umax": "real", "constrained": "bool", "solver": "solver",
+                   "delay_comp": "bool", "delay": "real"}
 
     def __init__(self, model: DiscreteModel | None = None, r: float = LQMPC_DEFAULTS["r"],
                  nc: int = LQMPC_DEFAULTS["nc"], na: int = LQMPC_DEFAULTS["na"],
                  constrained: bool = LQMPC_DEFAULTS["constrained"], umax: float = LQMPC_DEFAULTS["umax"],
-                 solver: str = LQMPC_DEFAULTS["solver"]):
+                 solver: str = LQMPC_DEFAULTS["solver"], delay_comp: bool = LQMPC_DEFAULTS["delay_comp"],
+                 delay: float = LQMPC_DEFAULTS["delay"]):
         self._use_model(model)
+        self._use_delay(delay_comp, delay)
         set_lq_tuning(self, r, nc, na, constrained, umax, solver)
 
         A, B, C = (np.asarray(v, float) for v in (self.model.A, self.model.B, self.model.C))
@@ -393,9 +397,12 @@ class LQMPC(Controller):
 
     @property
     def params(self) -> dict:
-        return {"r": self.r, "nc": self.nc, "na": self.na, "constrained": self.constrained,
-                "umax": self.umax, "solver": self.solver, "ts": self.ts,
-                "mcas_rows": None if self.mcas is None else int(self.mcas["F"].shape[0])}
+        p = {"r": self.r, "nc": self.nc, "na": self.na, "constrained": self.constrained,
+             "umax": self.umax, "solver": self.solver, "ts": self.ts,
+             "mcas_rows": None if self.mcas is None else int(self.mcas["F"].shape[0])}
+        if self.delay_comp:
+            p.update(delay_comp=True, delay=self.delay)
+        return p
 
     def reset(self, y0: float = 0.0, u0: float = 0.0) -> None:
         """Rest at ``y0``: the model state is the steady state at y0 (x^ = K_xr y0), d = 0."""

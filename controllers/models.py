@@ -8,10 +8,12 @@ Syst., section 3.2, Eq. (5).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control as ct
 import numpy as np
+from scipy.linalg import expm
 
 #: Identified gain from voltage to wheel speed [rad/s/V]; Eq. (5).
 K_PAPER = 1.715
@@ -40,6 +42,12 @@ class DiscreteModel:
         A state-space realisation x+ = A x + B u, y = C x (Eqs. 25-26).
     ts : float
         Sample time [s].
+    delay : float
+        Input delay [s] (0 <= delay < ts) the model includes: the input computed at sample k
+        reaches the plant ``delay`` later (a computation delay); then the state is augmented
+        with u_{k-1} (see :func:`discretise`).
+    G : TransferFunction or None
+        The continuous-time model it was discretised from (to discretise it again with a delay).
     """
 
     a: np.ndarray
@@ -48,6 +56,14 @@ class DiscreteModel:
     B: np.ndarray
     C: np.ndarray
     ts: float
+    delay: float = 0.0
+    G: object = None
+
+    def with_delay(self, delay: float) -> "DiscreteModel":
+        """This model with an input delay of ``delay`` [s] (from its continuous G)."""
+        if self.G is None:
+            raise ValueError("with_delay: this model carries no continuous G(s) to discretise again")
+        return discretise(self.G, self.ts, delay=delay)
 
     @property
     def tf(self) -> ct.TransferFunction:
@@ -56,13 +72,36 @@ class DiscreteModel:
         return ct.tf(np.pad(self.b, (0, n - len(self.b))), np.pad(self.a, (0, n - len(self.a))), self.ts)
 
 
-def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER) -> DiscreteModel:
+def _gamma(Ac: np.ndarray, Bc: np.ndarray, t: float):
+    """(e^{A t}, integral_0^t e^{A s} ds B) by one matrix exponential (exact)."""
+    n = Ac.shape[0]
+    M = expm(np.block([[Ac, Bc], [np.zeros((1, n + 1))]]) * t)
+    return M[:n, :n], M[:n, n:]
+
+
+def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER, delay: float = 0.0) -> DiscreteModel:
     """Zero-order-hold discretisation of ``G`` (default: the paper's Eq. 5).
 
     The CARIMA polynomials of Eq. (11) follow from this c2d; they are never typed in.
+
+    With an input ``delay`` d (0 < d < ts: the voltage computed at t_k is applied from t_k + d,
+    the previous one held until then), the exact sampled model is
+    x_{k+1} = e^{A Ts} x_k + B_1 u_{k-1} + B_0 u_k with B_0 = Gamma(Ts - d),
+    B_1 = e^{A (Ts - d)} Gamma(d), Gamma(t) = integral_0^t e^{A s} ds B (the modified z-transform);
+    its state is augmented with u_{k-1}: [x_k; u_{k-1}], and b(z^-1) gains a tap.
+
+    References
+    ----------
+    Franklin, Powell, Workman, *Digital Control of Dynamic Systems*, 3rd ed., section 4.3.4
+    (systems with a fractional time delay).
     """
     if G is None:
         G = black_box_tf()
+    delay = float(delay)
+    if not (math.isfinite(delay) and 0.0 <= delay < ts):
+        raise ValueError(f"delay: expected 0 <= delay < ts = {ts:g} s, got {delay!r}")
+    if delay > 0.0:
+        return _discretise_delayed(G, float(ts), delay)
     Gd = ct.c2d(G, ts, method="zoh")
     num = np.atleast_1d(np.squeeze(Gd.num[0][0])).astype(float)
     den = np.atleast_1d(np.squeeze(Gd.den[0][0])).astype(float)
@@ -75,7 +114,28 @@ def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER) -> Di
     b[0] = 0.0
     A, B, C = _observability_realisation(G)
     ss = ct.c2d(ct.ss(A, B, C, 0.0), ts, method="zoh")
-    return DiscreteModel(a=den, b=b, A=np.asarray(ss.A), B=np.asarray(ss.B), C=np.asarray(ss.C), ts=float(ts))
+    return DiscreteModel(a=den, b=b, A=np.asarray(ss.A), B=np.asarray(ss.B), C=np.asarray(ss.C), ts=float(ts),
+                         G=G)
+
+
+def _discretise_delayed(G, ts: float, delay: float) -> DiscreteModel:
+    Ac, Bc, Cc = _observability_realisation(G)
+    n = Ac.shape[0]
+    Ad, _ = _gamma(Ac, Bc, ts)
+    E, G0 = _gamma(Ac, Bc, ts - delay)                  # B_0 = Gamma(Ts - d)
+    _, Gd = _gamma(Ac, Bc, delay)
+    B1 = E @ Gd                                        # B_1 = e^{A (Ts - d)} Gamma(d)
+    A = np.block([[Ad, B1], [np.zeros((1, n + 1))]])
+    B = np.vstack([G0, [[1.0]]])
+    C = np.hstack([Cc, [[0.0]]])
+    # b(z^-1) / a(z^-1) from the augmented model: a = det(I - A z^-1), b = C adj(...) B, by python-control.
+    tf = ct.ss2tf(ct.ss(A, B, C, 0.0, ts))
+    num = np.atleast_1d(np.squeeze(tf.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(tf.den[0][0])).astype(float)
+    num, den = num / den[0], den / den[0]
+    b = np.concatenate([np.zeros(len(den) - len(num)), num])
+    b[0] = 0.0
+    return DiscreteModel(a=den, b=b, A=A, B=B, C=C, ts=ts, delay=delay, G=G)
 
 
 def _observability_realisation(G: ct.TransferFunction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,6 +11,12 @@ Per control sample k (t_k = k Ts):
    terminal voltage is limited to +-u_max;
 4. the plant integrates Ts / timestep physics steps with that voltage held.
 
+Beyond the paper's ideal loop (all off by default, and then not executed at all):
+a computation delay d (the voltage computed at t_k reaches the motor at t_k + d, the
+previous one held until then: a fixed d, or each sample's measured compute time scaled
+to the target), and a power stage between the law and the motor
+(:class:`~wmr_sim.power.PowerStage`: PWM duty grid, dead band, battery sag).
+
 References
 ----------
 Huynh, Verlinden, Vande Wouwer (2017), sections 2 (Fig. 2), 3.2, 4-6.
@@ -80,6 +86,10 @@ class Trace:
     body_pos: np.ndarray | None = None
     body_quat: np.ndarray | None = None
     body_names: tuple = ()
+    #: (N,) battery bus voltage [V] at each sample (only with a non-ideal power stage).
+    supply: np.ndarray | None = None
+    #: (N,) computation delay [s] applied at each sample (only with a delay).
+    delay_s: np.ndarray | None = None
 
     @property
     def ts(self) -> float:
@@ -94,6 +104,9 @@ class Trace:
             cols[f"{name}_right"] = arr[:, 1]
         for j, name in enumerate(("x", "y", "yaw")):
             cols[f"pose_{name}"] = self.pose[:, j]
+        for name in ("supply", "delay_s"):
+            if getattr(self, name) is not None:
+                cols[name] = getattr(self, name)
         return cols
 
 
@@ -124,7 +137,8 @@ def control_substeps(control_period: float, timestep: float) -> int:
 
 def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = TS_PAPER,
                     friction_ff: float | None = None, reset: bool = True,
-                    record_bodies: bool = False, disturbance=None) -> Trace:
+                    record_bodies: bool = False, disturbance=None, delay=0.0, cpu_scale: float = 1.0,
+                    power=None) -> Trace:
     """Run ``controllers`` (one per wheel, or one coupled law) against ``plant`` over the ``reference``.
 
     Parameters
@@ -150,6 +164,16 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     disturbance : array_like, shape (N, 2), optional
         External torque [N m] on each wheel joint, held over each control period
         (e.g. a friction patch under one wheel); MuJoCo plant only.
+    delay : float or "measured"
+        Computation delay [s], 0 <= delay < control_period: the voltage computed at t_k is applied
+        from t_k + delay (the previous one held until then; on MuJoCo rounded to the physics
+        timestep, on the linear plant exact). ``"measured"``: each sample's own compute time of
+        the two controller steps times ``cpu_scale`` (the target's slowness against this machine;
+        a delay past the period is held to the next sample and counted as an overrun in
+        ``meta["deadline_overruns"]``); not bit-reproducible.
+    power : PowerStage, optional
+        Motor driver and battery between the command and the motor (:mod:`wmr_sim.power`);
+        ``trace.voltage`` is then what the bridge delivered and ``trace.supply`` the bus voltage.
 
     Returns
     -------
@@ -195,12 +219,28 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
                               f"got shape {np.shape(disturbance)}")
         if not hasattr(plant, "set_disturbance"):
             raise ConfigError(f"disturbance: the {plant.name} plant takes no external torque")
+    measured = isinstance(delay, str)
+    if measured:
+        if delay != "measured":
+            raise ConfigError(f"delay: expected a time [s] or 'measured', got {delay!r}")
+        if not (isinstance(cpu_scale, (int, float)) and math.isfinite(cpu_scale) and cpu_scale > 0):
+            raise ConfigError(f"cpu_scale: expected a finite factor > 0, got {cpu_scale!r}")
+        d_fixed = 0.0
+    else:
+        d_fixed = float(delay)
+        if not (math.isfinite(d_fixed) and 0.0 <= d_fixed < control_period):
+            raise ConfigError(f"delay: expected 0 <= delay < the control period {control_period:g} s, got {delay!r}")
+    delayed = measured or d_fixed > 0.0
+    stage = power if power is not None and not power.ideal else None
     names = plant.body_names if record_bodies else ()
     out = Sample(n, len(names))
     u = np.zeros((n, 2))
     volt = np.zeros((n, 2))
     step_ns = np.zeros(n, dtype=np.int64)
-    y, omega = out.y, out.omega
+    y, omega, current = out.y, out.omega, out.current
+    supply = np.zeros(n) if stage is not None else None
+    delays = np.zeros(n) if delayed else None
+    overruns = 0
     clock = time.perf_counter_ns
     isfinite = math.isfinite
 
@@ -233,12 +273,22 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
                 vr += _feedforward(ff, wr, ur, rest_speed)
             vl = umax if vl > umax else (-umax if vl < -umax else vl)
             vr = umax if vr > umax else (-umax if vr < -umax else vr)
+            if stage is not None:
+                vl, vr, supply[k] = stage.deliver(vl, vr, current[k, 0], current[k, 1])
             volt[k, 0] = vl
             volt[k, 1] = vr
-            plant.set_voltage(vl, vr)
             if dist is not None:
                 plant.set_disturbance(dist[k, 0], dist[k, 1])
-            plant.advance(nsub)
+            if delayed:
+                d = step_ns[k] * 1e-9 * cpu_scale if measured else d_fixed
+                if d >= control_period:
+                    overruns += 1
+                    d = control_period        # the deadline is missed: the voltage waits for the next sample
+                delays[k] = d
+                plant.advance_delayed(nsub, d, vl, vr)
+            else:
+                plant.set_voltage(vl, vr)
+                plant.advance(nsub)
 
     return Trace(
         t=np.arange(n) * control_period, ref=ref, y=out.y, counts=out.counts, theta=out.theta,
@@ -246,6 +296,8 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
         step_us=step_ns / 1e3,
         fallbacks=np.array([getattr(c, "fallbacks", 0) for c in controllers]),
         meta={"plant": plant.name, "control_period": control_period, "friction_ff": ff,
-              "timestep": plant.timestep},
-        body_pos=out.body_pos, body_quat=out.body_quat, body_names=names,
+              "timestep": plant.timestep,
+              **({"delay": delay, "cpu_scale": cpu_scale if measured else None,
+                  "deadline_overruns": overruns} if delayed else {})},
+        body_pos=out.body_pos, body_quat=out.body_quat, body_names=names, supply=supply, delay_s=delays,
     )

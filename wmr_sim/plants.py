@@ -92,6 +92,18 @@ class Plant(ABC):
     def sample(self, out: Sample, k: int) -> None:
         """Write the current measurements into row ``k`` of ``out``."""
 
+    def advance_delayed(self, nstep: int, delay: float, left: float, right: float) -> None:
+        """Integrate ``nstep`` timesteps, the held voltage for the first ``delay`` [s] and (left, right) after.
+
+        On a physics-step plant the delay is rounded to the nearest timestep (at most ``nstep``).
+        """
+        nd = min(nstep, int(round(delay / self.timestep)))
+        if nd:
+            self.advance(nd)
+        self.set_voltage(left, right)
+        if nstep - nd:
+            self.advance(nstep - nd)
+
     def session(self):
         """Context manager around a run (the MuJoCo plant installs its callback there)."""
         return contextlib.nullcontext()
@@ -141,10 +153,37 @@ class LinearPlant(Plant):
             self.count_rad = params.odometer.rad_per_count * params.odometer.radius / wheel_radius
         A = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
         B = np.array([[0.0], [K / tau]])
-        M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * timestep)   # exact ZOH
-        self._a = [float(v) for v in M[:2, :2].ravel()]
-        self._b = [float(v) for v in M[:2, 2]]
+        self._AB = np.block([[A, B], [np.zeros((1, 3))]])
+        self._a, self._b = self._zoh(timestep)                          # exact ZOH
+        self._zoh_cache: dict = {}
         self.reset()
+
+    def _zoh(self, t: float):
+        M = expm(self._AB * t)
+        return [float(v) for v in M[:2, :2].ravel()], [float(v) for v in M[:2, 2]]
+
+    def _advance_time(self, t: float) -> None:
+        """Integrate exactly over ``t`` [s] with the held voltages (the ZOH of ``t``, cached)."""
+        if t <= 0.0:
+            return
+        ab = self._zoh_cache.get(t)
+        if ab is None:
+            ab = self._zoh_cache[t] = self._zoh(t)
+            if len(self._zoh_cache) > 64:           # measured delays vary: keep the cache small
+                self._zoh_cache.pop(next(iter(self._zoh_cache)))
+        (a00, a01, a10, a11), (b0, b1) = ab
+        for j in (0, 1):
+            q, w = self._x[j]
+            u = self._u[j]
+            self._x[j][0] = a00 * q + a01 * w + b0 * u
+            self._x[j][1] = a10 * q + a11 * w + b1 * u
+
+    def advance_delayed(self, nstep: int, delay: float, left: float, right: float) -> None:
+        """Exact: the held voltage for ``delay`` [s], then (left, right) for the rest of the ``nstep`` steps."""
+        T = nstep * self.timestep
+        self._advance_time(delay)
+        self.set_voltage(left, right)
+        self._advance_time(T - delay)
 
     def reset(self) -> None:
         self._x = [[0.0, 0.0], [0.0, 0.0]]

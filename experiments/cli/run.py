@@ -40,6 +40,7 @@ def rundef_from_args(a):
 
 
 def cmd_run(a) -> int:
+    from controllers.models import K_PAPER, TAU_PAPER
     from wmr_sim.run import build_controllers, build_plant, controller_params, simulate, trace_metrics
 
     rd = rundef_from_args(a)
@@ -61,7 +62,12 @@ def cmd_run(a) -> int:
         "timing": {"controller_step_median_us": float(np.median(tr.step_us) / 2),
                    "controller_step_p99_us": float(np.percentile(tr.step_us, 99) / 2)},
         "fallbacks": int(tr.fallbacks.sum()),
+        "design": tr.meta.get("design", {"model": "paper", "K": K_PAPER, "tau": TAU_PAPER}),
     }
+    if "deadline_overruns" in tr.meta:
+        out["delay"] = {"loop.delay": rd.get("loop.delay"), "max_s": metrics["delay_max_s"],
+                        "deadline_overruns": metrics["deadline_overruns"],
+                        "reproducible": rd.get("loop.delay") != "measured"}
     if a.csv:
         from wmr_sim.store import write_csv
         write_csv(a.csv, tr)

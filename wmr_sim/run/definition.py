@@ -21,7 +21,8 @@ from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, check_value, controller_names
 
 __all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
 
-_PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf")
+_PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf", "battery.v_open",
+                      "battery.r_internal")
 _PLANT_ONLY_LINEAR = ("plant.K", "plant.tau", "plant.quantise")
 _ROBOT_GROUPS = ("model", "motor", "friction", "odometer")
 

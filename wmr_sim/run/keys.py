@@ -37,6 +37,12 @@ TYRE_NOMINAL_LOAD_N = 10.0
 GRAVITY = 9.81
 #: ``controllers.<alias> = "module:Class"``: an outside controller's short name.
 ALIAS_PREFIX = "controllers."
+#: Named delays of ``loop.delay``; the paper's iteration times on the PIC32 at 80 MHz [s], per controller:
+#: PID 0.001 s (section 4, "The computation time for one PID iteration was approximately 0.001 s"),
+#: GPC 0.0067 s with constraints (section 5, Fig. 16 discussion), LQ-MPC 0.004 s with saturations
+#: (section 6, Fig. 21 discussion). The coupled law was not run on the robot: it has no figure.
+DELAY_NAMES = ("pic32", "measured")
+PIC32_DELAY_S = {"pid": 0.001, "gpc": 0.0067, "lqmpc": 0.004}
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,7 @@ class Param:
                 "real_or_none": "a finite number or \"none\"",
                 "path_or_none": "a file path (string) or \"none\"",
                 "str": "a string",
+                "delay": f"a delay [s] in [0, {TS:g}) or one of {list(self.choices)}",
                 "any": "a number, true/false or a string"}[self.kind]
 
 
@@ -181,6 +188,21 @@ def parameters() -> dict[str, Param]:
     add(Param("loop.friction_ff", "real", None, "V",
               "friction feedforward of the controller (default: the nominal 0.66 V on MuJoCo, 0 on linear; "
               "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop"))
+    add(Param("loop.delay", "delay", 0.0, "s", "computation delay: the voltage computed at t_k reaches the "
+              "motor at t_k + delay; 'pic32': the paper's iteration times (PID 1 ms, GPC 6.7 ms, LQ-MPC 4 ms); "
+              "'measured': each sample's compute time x loop.cpu_scale", choices=DELAY_NAMES, group="loop"))
+    add(Param("loop.cpu_scale", "real", 1.0, "-", "with loop.delay = 'measured': the target's slowness "
+              "against this machine (compute time factor)", group="loop"))
+    add(Param("driver.pwm_bits", "int", 0, "bits", "PWM duty-cycle resolution (0: continuous)", group="power"))
+    add(Param("driver.deadband_v", "real", 0.0, "V", "command magnitude below which the bridge outputs nothing",
+              group="power"))
+    add(Param("battery.v_open", "real_or_none", None, "V", "battery open-circuit voltage (none: an ideal "
+              "12 V source); a charged lead-acid battery about 12.7 V, a tired one about 11.8 V", group="power"))
+    add(Param("battery.r_internal", "real", 0.0, "ohm", "battery internal resistance: the bus voltage sags by "
+              "r_internal x (|i_left| + |i_right|)", group="power"))
+    add(Param("design.model", "str", "paper", "", "the controllers' design model: 'paper' (Eq. 5), "
+              "'identified' (identify this run's robot first) or a file of `wmr-sim identify --save`",
+              group="design"))
     add(Param("seed", "int", 0, "", "seed of the run's odometer noise", group="seed"))
     add(Param("sample", "int", 0, "", "index of the random draw (set by a spec's [random] table)", group="seed"))
     for k, (unit, doc) in MODEL_PARAMS.items():    # nominal values: model_param() reads them from the MJCF
@@ -209,6 +231,11 @@ BOUNDS = {
     "plant.tau": (1e-4, 100.0, False, "0.09 s is the paper's"),
     "loop.friction_ff": (0.0, 12.0, False, "the 12 V supply"),
     "seed": (0, 2 ** 63 - 1, False, "numpy seeds are non-negative"),
+    "loop.cpu_scale": (0.0, 1e4, _POS, "the target 10 000 x slower than this machine"),
+    "driver.pwm_bits": (0, 16, False, "a 16-bit PWM is finer than any motor driver"),
+    "driver.deadband_v": (0.0, 12.0, False, "the 12 V supply"),
+    "battery.v_open": (0.0, 48.0, _POS, "the motors are rated 12 V"),
+    "battery.r_internal": (0.0, 10.0, False, "ohm"),
     "sample": (0, 2 ** 63 - 1, False, "a draw index"),
     "model.mass_scale": (0.0, 100.0, _POS, "a robot 100 x heavier"),
     "model.frame_mass": (0.0, 1e3, _POS, "kg"),
@@ -285,6 +312,12 @@ def _check_type(p: Param, v, where: str):
         if not isinstance(v, str):
             raise bad
         return v
+    if p.kind == "delay":
+        if isinstance(v, str) and v in p.choices:
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v < TS:
+            raise bad
+        return float(v)
     if p.kind == "any":
         if isinstance(v, float) and not math.isfinite(v):
             raise bad
@@ -318,11 +351,11 @@ def parse_text(p: Param, text: str, where: str):
     """Typed value of ``text`` (from ``--set KEY=VALUE``) for parameter ``p``; ConfigError otherwise."""
     from controllers.registry import infer_value
     s = text.strip()
-    if p.kind in ("choice", "str", "path_or_none"):
+    if p.kind in ("choice", "str", "path_or_none") or (p.kind == "delay" and s in p.choices):
         return check_value(p, s, where)
     if p.kind == "real_or_none" and s.lower() == "none":
         return None
-    if p.kind in ("real", "real_or_none"):
+    if p.kind in ("real", "real_or_none", "delay"):
         try:
             v = float(s)
         except ValueError:

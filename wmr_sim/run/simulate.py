@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ..errors import InputError, WmrSimError
+from ..errors import ConfigError, InputError, WmrSimError
 from .keys import GRAVITY, TYRE_NOMINAL_LOAD_N
 
 __all__ = ["simulate", "trace_metrics", "build_plant", "build_controllers", "reference", "make_edit",
@@ -25,7 +25,7 @@ WHEEL_METRICS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_inp
                  "final_error_rad", "rms_error_rad", "electrical_energy_j", "slip_rad",
                  "final_error_counts", "peak_terminal_voltage_v", "peak_slip_rad")
 #: Per-run metrics.
-RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad")
+RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_max_s", "deadline_overruns")
 METRIC_NAMES = tuple(f"{m}_{s}" for m in WHEEL_METRICS for s in SIDES) + RUN_METRICS
 _STEP_METRICS = WHEEL_METRICS[:6]
 
@@ -125,10 +125,55 @@ def build_plant(rd):
                        settle=rd.get("plant.settle"))
 
 
+def loop_delay(rd):
+    """The run's computation delay: a time [s], or "measured" (``loop.delay``; "pic32" per controller)."""
+    from .keys import PIC32_DELAY_S
+    d = rd.get("loop.delay")
+    if d == "pic32":
+        if rd.controller_ref not in PIC32_DELAY_S:
+            raise ConfigError(f"loop.delay = 'pic32': the paper gives iteration times for "
+                              f"{sorted(PIC32_DELAY_S)} only, not {rd.controller!r}; give the delay in seconds")
+        return PIC32_DELAY_S[rd.controller_ref]
+    return d
+
+
+def tuning(rd) -> dict:
+    """The tuning the controllers are built with: the run's keys, and for ``delay_comp = true`` the
+    run's own delay (the law is designed for the delay the loop applies)."""
+    t = dict(rd.tuning)
+    if t.get("delay_comp") and "delay" not in t:
+        d = loop_delay(rd)
+        if d == "measured":
+            raise ConfigError(f"{rd.controller}.delay_comp: a measured delay varies from sample to sample and has "
+                              f"no fixed model; give loop.delay in seconds or 'pic32'")
+        t["delay"] = d
+    return t
+
+
 def build_controllers(rd):
-    """What :func:`~wmr_sim.loop.run_closed_loop` takes for the run's controller and tuning."""
+    """What :func:`~wmr_sim.loop.run_closed_loop` takes for the run's controller, tuning and design model."""
     import controllers
-    return controllers.build_loop(rd.controller_ref, rd.tuning)
+    dm = design_model(rd)
+    return controllers.build_loop(rd.controller_ref, tuning(rd), None if dm is None else dm[0])
+
+
+def power_stage(rd):
+    """The run's :class:`~wmr_sim.power.PowerStage` (None: the ideal source of the paper)."""
+    from ..power import PowerStage
+    ps = PowerStage(pwm_bits=rd.get("driver.pwm_bits"), deadband_v=rd.get("driver.deadband_v"),
+                    v_open=rd.get("battery.v_open"), r_internal=rd.get("battery.r_internal"),
+                    u_nominal=robot_params(rd).motor.u_max)
+    return None if ps.ideal else ps
+
+
+def design_model(rd):
+    """The controllers' design model (``design.model``) and what it is (``{"model", "K", "tau"}``);
+    None for the paper's Eq. 5 (each law's own default)."""
+    kind = rd.get("design.model")
+    if kind == "paper":
+        return None
+    from ..identify import design_model_for
+    return design_model_for(rd, kind)
 
 
 def reference(rd) -> np.ndarray:
@@ -189,7 +234,8 @@ def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies:
     ref = rd.reference() if reference is None else reference
     try:
         tr = run_closed_loop(plant, ctrls, ref, friction_ff=friction_ff(rd, plant), record_bodies=record_bodies,
-                             disturbance=disturbance)
+                             disturbance=disturbance, delay=loop_delay(rd), cpu_scale=rd.get("loop.cpu_scale"),
+                             power=power_stage(rd))
     except InputError as exc:
         raise InputError(f"controller {rd.controller!r}: {exc}") from None
     except (WmrSimError, ControllerError):
@@ -201,6 +247,9 @@ def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies:
         raise ControllerError(f"controller {rd.controller!r}: {type(exc).__name__} during the run: "
                               f"{' '.join(str(exc).split())}") from None
     tr.meta["count_rad"] = float(plant.count_rad)
+    dm = design_model(rd)
+    if dm is not None:
+        tr.meta["design"] = dm[1]
     return tr
 
 
@@ -251,6 +300,8 @@ def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
         out[f"peak_slip_rad_{side}"] = float(np.max(np.abs(tr.theta[:, j] - tr.y[:, j])))
     out["fallbacks"] = int(np.sum(tr.fallbacks))
     out["final_x_m"], out["final_y_m"], out["final_yaw_rad"] = (float(v) for v in tr.pose[-1])
+    out["delay_max_s"] = float(np.max(tr.delay_s)) if tr.delay_s is not None else 0.0
+    out["deadline_overruns"] = int(tr.meta.get("deadline_overruns", 0))
     return out
 
 

@@ -262,7 +262,8 @@ def row_schema(spec: Spec):
             kind = lookup(path, spec.source, spec.aliases).kind
             fields.append(pa.field(path, any_type(path) if kind == "any" else types[kind]))
     fields += [pa.field(ALIAS_PREFIX + a, pa.string()) for a in spec.aliases if a in spec.controllers]
-    fields += [pa.field(m, pa.int64() if m == "fallbacks" else pa.float64()) for m in METRIC_NAMES]
+    fields += [pa.field(m, pa.int64() if m in ("fallbacks", "deadline_overruns") else pa.float64()) for m in METRIC_NAMES]
+    fields += [pa.field("design_K", pa.float64()), pa.field("design_tau", pa.float64())]
     fields += [pa.field("ctrl_step_us_median", pa.float64()), pa.field("wall_s", pa.float64()),
                pa.field("config_json", pa.string()), pa.field("controller_params_json", pa.string())]
     return pa.schema(fields)

@@ -25,8 +25,8 @@ from collections import OrderedDict
 import numpy as np
 
 from ..run import RunDef, canonical_json
-from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_plant, controller_params,  # noqa: F401
-                            is_noisy, make_edit, simulate, trace_metrics)
+from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_controllers, build_plant,  # noqa: F401
+                            controller_params, is_noisy, make_edit, simulate, trace_metrics, tuning)
 
 __all__ = ["run_batch", "run_one", "make_edit", "build_plant", "METRIC_NAMES", "WHEEL_METRICS",
            "NONDETERMINISTIC", "clear_caches"]
@@ -74,9 +74,10 @@ def _plant_for(rd: RunDef):
 
 
 def _controllers_for(rd: RunDef):
-    import controllers
-    key = canonical_json({"name": rd.controller_ref, **rd.tuning})
-    loop = _lru_get(_ctrls, key, lambda: controllers.build_loop(rd.controller_ref, rd.tuning), CTRL_CACHE_SIZE)
+    design = rd.get("design.model")
+    key = canonical_json({"name": rd.controller_ref, "tuning": tuning(rd), "design": design,
+                          **({"robot": rd.plant_config} if design == "identified" else {})})
+    loop = _lru_get(_ctrls, key, lambda: build_controllers(rd), CTRL_CACHE_SIZE)
     return (loop if getattr(loop, "mimo", False) else list(loop)), key
 
 
@@ -108,6 +109,8 @@ def run_one(run: dict, traces: bool = True, compress: bool = False) -> dict:
         tr = simulate(rd, plant=plant, controllers=ctrls)
         tr.meta.update({"run_id": run["run_id"], "config": cfg})
         row.update(trace_metrics(tr, rd))
+        if "design" in tr.meta:
+            row["design_K"], row["design_tau"] = tr.meta["design"]["K"], tr.meta["design"]["tau"]
         row["ctrl_step_us_median"] = float(np.median(tr.step_us) / 2)
         if traces:
             data = trace_to_npz_bytes(tr, compress=compress)

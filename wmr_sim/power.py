@@ -1,0 +1,79 @@
+"""The robot's power stage: motor driver (PWM duty grid, dead band) and a battery with internal resistance.
+
+The paper's robot drives its EMG30 motors from an H-bridge power board fed by a
+12 V lead-acid battery (NP2-12 Yuasa, section 2); the laws bound their output to
++-12 V (Eqs. 22-24, 47) as if the supply were ideal. Here, per control sample:
+
+1. the command v (the law's voltage plus the friction feedforward, limited to
+   +-u_max) becomes a duty cycle d = v / u_max in [-1, 1] (the firmware scales
+   by the nominal supply);
+2. |v| below the driver's dead band gives d = 0 (the bridge does not switch);
+3. with ``pwm_bits`` = n > 0 the duty is quantised to the grid of 2^n - 1 steps:
+   d_q = round(d (2^n - 1)) / (2^n - 1);
+4. the bridge applies d_q V_bus, where the bus voltage sags with the current the
+   two motors draw at the sample: V_bus = max(0, V_open - R_int (|i_l| + |i_r|)).
+
+An ideal stage (the default: no quantisation, no dead band, no battery) is not
+applied at all, so every figure without these keys is unchanged to the bit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["PowerStage"]
+
+
+@dataclass(frozen=True)
+class PowerStage:
+    """Driver and battery constants.
+
+    Attributes
+    ----------
+    pwm_bits : int
+        Duty-cycle resolution [bits]; 0: continuous (ideal).
+    deadband_v : float
+        Command magnitude [V] below which the bridge outputs nothing.
+    v_open : float or None
+        Battery open-circuit voltage [V] (a charged 12 V lead-acid battery: about 12.7 V; a tired one
+        about 11.8 V); None: an ideal source at the nominal u_max.
+    r_internal : float
+        Battery internal resistance [ohm] (a small lead-acid battery: tens of milliohms new, more when
+        aged or cold).
+    u_nominal : float
+        The supply the firmware scales its duty by [V] (the motor's u_max, 12 V).
+    """
+
+    pwm_bits: int = 0
+    deadband_v: float = 0.0
+    v_open: float | None = None
+    r_internal: float = 0.0
+    u_nominal: float = 12.0
+
+    @property
+    def ideal(self) -> bool:
+        return self.pwm_bits == 0 and self.deadband_v == 0.0 and self.v_open is None and self.r_internal == 0.0
+
+    def bus_voltage(self, i_left: float, i_right: float) -> float:
+        """V_bus [V] with the two motor currents [A] drawn (nan currents, as on the linear plant, draw none)."""
+        v = self.u_nominal if self.v_open is None else self.v_open
+        if self.r_internal:
+            i = (abs(i_left) if i_left == i_left else 0.0) + (abs(i_right) if i_right == i_right else 0.0)
+            v -= self.r_internal * i
+        return v if v > 0.0 else 0.0
+
+    def duty(self, v_cmd: float) -> float:
+        """The duty cycle in [-1, 1] for the command ``v_cmd`` [V]: scaled, dead band, PWM grid."""
+        if abs(v_cmd) < self.deadband_v:
+            return 0.0
+        d = v_cmd / self.u_nominal
+        d = 1.0 if d > 1.0 else (-1.0 if d < -1.0 else d)
+        if self.pwm_bits:
+            q = (1 << self.pwm_bits) - 1
+            d = math.copysign(math.floor(abs(d) * q + 0.5), d) / q       # nearest step, symmetric
+        return d
+
+    def deliver(self, v_left: float, v_right: float, i_left: float, i_right: float) -> tuple[float, float, float]:
+        """(delivered left, delivered right, V_bus) [V] for the commands and the currents at the sample."""
+        vb = self.bus_voltage(i_left, i_right)
+        return self.duty(v_left) * vb, self.duty(v_right) * vb, vb
