@@ -165,9 +165,8 @@ def test_battery_sag_and_pwm_in_a_mujoco_trace():
     assert np.max(np.abs(tr.voltage)) < 12.0          # ... so the law's 12 V are not delivered
     ideal = simulate(RunDef.from_keys({"controller": "pid", "setpoint.duration": 2.0}))
 
-    def t90(t):                                       # when the wheel first reaches 90 % of the step
-        return t.t[np.flatnonzero(t.y[:, 0] >= 0.9)[0]]
-    assert t90(tr) > t90(ideal)                       # less voltage, later arrival
+    # Less voltage while the PID is saturated (about 40 ms of launch here): a slower peak wheel speed.
+    assert np.max(tr.omega[:, 0]) < 0.95 * np.max(ideal.omega[:, 0])
 
 
 # -- identify, then design --------------------------------------------------------------------------
