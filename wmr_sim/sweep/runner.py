@@ -114,7 +114,11 @@ class _Local:
                                            initializer=worker_init)
 
     def submit(self, fn, *args):
-        return self.pool.submit(fn, *args)
+        # The first submit spawns the workers: they must start with SIGINT ignored, or a Ctrl-C that
+        # arrives before worker_init runs kills them and every batch in flight is lost (the parent
+        # handles Ctrl-C and lets running batches finish).
+        with _sigint_ignored():
+            return self.pool.submit(fn, *args)
 
     def close(self, abort: bool = False):
         if abort:
