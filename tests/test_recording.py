@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmr_sim.recording import record_trace, replay_command, rerun_binary
+from wmr_sim.recording import record_trace, replay_command, rerun_binary, web_viewer_command
 from conftest import PropController
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,8 +145,9 @@ def test_replay_uses_the_native_viewer_binary(tmp_path):
     cmd = replay_command(tmp_path / "x.rrd")
     with open(cmd[0], "rb") as f:
         assert f.read(4) == b"\x7fELF"              # the binary itself, not the Python wrapper
-    web = replay_command(tmp_path / "x.rrd", web=True, port=1234, web_viewer_port=5678)
+    web = web_viewer_command(["http://127.0.0.1:1234/x.rrd"], 5678)
     assert web[web.index("--bind") + 1] == "127.0.0.1" and "--serve-web" in web
+    assert web[web.index("--web-viewer-port") + 1] == "5678" and web[-1] == "http://127.0.0.1:1234/x.rrd"
     from wmr_sim.recording import write_blueprint
     bp = write_blueprint(tmp_path / "layout.rbl")           # the layout replay hands to the viewer
     assert bp.read_bytes()[:3] == b"RRF"
@@ -187,45 +188,140 @@ def _listeners(port: int) -> set[str]:
     return out
 
 
-@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net")
-def test_replay_web_serves_on_loopback_only_and_stops(tmp_path, mujoco_run):
-    plant, tr = mujoco_run
-    rrd = record_trace(tmp_path / "web.rrd", tr, plant, name="web")
-    grpc, http = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "replay", "--web", "--port", str(grpc),
-                             "--web-viewer-port", str(http), str(rrd)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True,
+def start_replay_web(rrd, port: int, web_viewer_port: int, *extra: str) -> subprocess.Popen:
+    """``wmr-sim replay --web`` in a new process group (stdout: the address, stderr: its messages)."""
+    return subprocess.Popen([sys.executable, "-m", "experiments.cli", "replay", "--web", "--port", str(port),
+                             "--web-viewer-port", str(web_viewer_port), *extra, str(rrd)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True, cwd=ROOT,
                             # a background test run inherits SIGINT ignored: restore a terminal's
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def printed_address(proc: subprocess.Popen, timeout: float = 60.0) -> str:
+    """The first line ``replay --web`` prints on stdout: the address that shows the recording."""
+    import selectors
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    t = time.monotonic()
+    while time.monotonic() - t < timeout:
+        if sel.select(0.2):
+            line = proc.stdout.readline().decode().strip()
+            if line:
+                return line
+        if proc.poll() is not None:
+            break
+    proc_err = proc.stderr.read().decode() if proc.poll() is not None else "(still running)"
+    pytest.fail(f"replay --web printed no address within {timeout:.0f} s; rc={proc.poll()}: {proc_err}")
+
+
+def stop_replay(proc: subprocess.Popen, sig=signal.SIGINT) -> None:
+    """Stop the command as a terminal would (``sig`` to its group); fail if anything of the group outlives it."""
     try:
-        t = time.monotonic()
-        status = None
-        while time.monotonic() - t < 60 and status != 200:
-            assert proc.poll() is None, proc.communicate()
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{http}/", timeout=2) as r:
-                    status = r.status
-            except OSError:
-                time.sleep(0.2)
-        assert status == 200
-        for port in (grpc, http):
-            addrs = _listeners(port)
-            assert addrs and addrs <= {"0100007F"}, (port, addrs)      # 127.0.0.1, never 0.0.0.0 or ::
-    finally:
-        os.killpg(proc.pid, signal.SIGINT)          # Ctrl-C: the command stops its viewer
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        os.killpg(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+    try:
+        proc.wait(20)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        pytest.fail(f"replay --web did not stop within 20 s of signal {sig}")
     t = time.monotonic()
     while time.monotonic() - t < 10:
         try:
             os.killpg(proc.pid, 0)                  # anything left of the group we started?
         except ProcessLookupError:
-            break
+            return
         time.sleep(0.1)
-    else:
-        os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail("the rerun server outlived the replay command")
-    assert not _listeners(http)
+    os.killpg(proc.pid, signal.SIGKILL)
+    pytest.fail("the rerun web viewer outlived the replay command")
+
+
+def _get(url: str, **headers) -> tuple[int, bytes, dict]:
+    import urllib.error
+    req = urllib.request.Request(url, headers=headers)
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, r.read(), dict(r.headers)
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.read(), dict(exc.headers)
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_replay_web_serves_on_loopback_only_and_stops(tmp_path, mujoco_run, sig):
+    from urllib.parse import parse_qs, urlsplit
+    plant, tr = mujoco_run
+    rrd = record_trace(tmp_path / "web run.rrd", tr, plant, name="web")      # a space: quoted in the address
+    files, viewer = _free_port(), _free_port()
+    proc = start_replay_web(rrd, files, viewer)
+    try:
+        address = printed_address(proc)
+        u = urlsplit(address)
+        assert (u.scheme, u.hostname, u.port) == ("http", "127.0.0.1", viewer), address
+        q = parse_qs(u.query)
+        assert q["renderer"] == ["webgl"]
+        rrd_url, rbl_url = q["url"]
+        assert rrd_url == f"http://127.0.0.1:{files}/web%20run.rrd" and rbl_url.endswith(".rbl"), q
+        status, body, _ = _get(address)
+        assert status == 200 and b"<html" in body.lower()                 # rerun's web viewer page
+        origin = f"http://127.0.0.1:{viewer}"
+        status, body, h = _get(rrd_url, Origin=origin)
+        assert status == 200 and body == rrd.read_bytes() and h["Access-Control-Allow-Origin"] == origin
+        status, body, _ = _get(rbl_url, Origin=origin)
+        assert status == 200 and body[:3] == b"RRF"                       # the layout
+        assert _get(rrd_url, Origin="http://example.com")[0] == 403       # another page may not read it
+        assert _get(rrd_url, Host="example.com")[0] == 403                # nor a rebound DNS name
+        assert _get(f"http://127.0.0.1:{files}/etc/passwd")[0] == 404     # only the served files
+        for port in (files, viewer):
+            addrs = _listeners(port)
+            assert addrs and addrs <= {"0100007F"}, (port, addrs)      # 127.0.0.1, never 0.0.0.0 or ::
+        assert len(_listeners_of_group(proc.pid)) == 2                  # no gRPC proxy beside the two
+    finally:
+        stop_replay(proc, sig)
+    assert proc.returncode == 130
+    assert not _listeners(viewer) and not _listeners(files)
+
+
+def _listeners_of_group(pgid: int) -> set[int]:
+    """TCP ports in LISTEN state held by processes of group ``pgid`` (from /proc)."""
+    inodes = set()
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            if os.getpgid(int(d.name)) != pgid:
+                continue
+            for fd in (d / "fd").iterdir():
+                t = os.readlink(fd)
+                if t.startswith("socket:["):
+                    inodes.add(t[8:-1])
+        except OSError:
+            continue
+    ports = set()
+    for f in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(f).read_text().splitlines()[1:]:
+            parts = line.split()
+            if parts[3] == "0A" and parts[9] in inodes:
+                ports.add(int(parts[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+def test_replay_web_options_fail_with_one_line(tmp_path, capsys, mujoco_run):
+    from experiments.cli import main
+    plant, tr = mujoco_run
+    rrd = record_trace(tmp_path / "x.rrd", tr, plant, name="x")
+    assert main(["replay", "--open", str(rrd)]) == 2
+    assert "needs --web" in capsys.readouterr().err
+    assert main(["replay", "--web", "--port", "7000", "--web-viewer-port", "7000", str(rrd)]) == 2
+    assert "must differ" in capsys.readouterr().err
+    with socket.socket() as s:                       # a port that is taken
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        taken = s.getsockname()[1]
+        assert main(["replay", "--web", "--port", "0", "--web-viewer-port", str(taken), str(rrd)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"127.0.0.1:{taken} is taken" in err and "--web-viewer-port" in err
+        assert main(["replay", "--web", "--port", str(taken), "--web-viewer-port", "0", str(rrd)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"127.0.0.1:{taken}" in err and "--port" in err

@@ -27,20 +27,25 @@ rerun-sdk 0.41 (``RecordingStream.send_columns``, ``Transform3D.columns``,
 """
 from __future__ import annotations
 
+import http.server
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
+from urllib.parse import quote, urlencode
 
 import numpy as np
 
 from .errors import ConfigError, ReplayError
 
-__all__ = ["record_trace", "write_blueprint", "rerun_binary", "replay", "VISUAL_GROUP", "ReplayError"]
+__all__ = ["record_trace", "write_blueprint", "rerun_binary", "replay", "serve_web", "web_viewer_address",
+           "VISUAL_GROUP", "ReplayError"]
 
 #: MJCF geom group of the visual geoms (robot_mjcf/wmr.xml, default class "visual").
 VISUAL_GROUP = 2
@@ -176,14 +181,31 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
 _BLUEPRINT = None
 
 
+#: The 3D view's eye at the start, relative to the robot's frame body (which starts at the origin)
+#: and following it: behind the robot's left, looking at its axle, about 1 m away, so that the
+#: 0.2 m robot fills about a quarter of the view's width and a metre of path around it shows.
+EYE_POSITION = (-0.55, -0.70, 0.45)
+EYE_TARGET = (0.0, 0.0, 0.03)
+#: The entity the 3D eye follows: the frame body's boxes (the viewer follows an entity that it
+#: draws, not a bare transform; checked in rerun 0.46.1). The frame body moves per sample (or, without
+#: body poses, its parent ``world/robot`` does). A model whose frame body has another name or no
+#: box keeps the eye where it starts.
+EYE_TRACKS = "/world/robot/frame/boxes"
+
+
 def _blueprint():
-    """Default layout: the robot in 3D beside the wheel angles and the voltages, on sim_time."""
+    """Default layout: the robot in 3D beside the wheel angles and the voltages, on sim_time.
+
+    The 3D eye starts framed on the robot and follows it (scroll to zoom out to the whole path).
+    """
     global _BLUEPRINT
     if _BLUEPRINT is None:
         import rerun.blueprint as rrb
+        eye = rrb.EyeControls3D(position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0),
+                                tracking_entity=EYE_TRACKS)
         _BLUEPRINT = rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(origin="world", name="robot"),
+                rrb.Spatial3DView(origin="world", name="robot", eye_controls=eye),
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="plots/left/angle", name="left wheel angle [rad]"),
                     rrb.TimeSeriesView(origin="plots/right/angle", name="right wheel angle [rad]"),
@@ -192,7 +214,7 @@ def _blueprint():
                 ),
                 column_shares=[3, 2],
             ),
-            rrb.TimePanel(timeline="sim_time"),
+            rrb.TimePanel(timeline="sim_time", state="collapsed"),
             collapse_panels=True,
         )
     return _BLUEPRINT
@@ -245,6 +267,12 @@ def _log_robot(rec, rr, trace, plant, index) -> None:
 
 
 # -- replay -----------------------------------------------------------------------------------------
+#: Name under which ``replay --web`` serves the layout (blueprint) beside the recording.
+BLUEPRINT_NAME = "wmr-sim.rbl"
+#: How long ``replay --web`` waits for the rerun web viewer to listen before giving up [s].
+START_TIMEOUT_S = 30.0
+
+
 def rerun_binary() -> str:
     """Path of the native rerun CLI shipped in the rerun-sdk wheel (not the Python wrapper on PATH)."""
     try:
@@ -261,15 +289,30 @@ def rerun_binary() -> str:
                       "reinstall with pip install rerun-sdk")
 
 
-def replay_command(path, web: bool = False, port: int = 9876, web_viewer_port: int = 9090,
-                   blueprint=None) -> list[str]:
-    """The rerun command line that opens ``path`` (web: served on 127.0.0.1 only), with a layout file."""
-    exe = rerun_binary()
-    files = [str(path)] + ([str(blueprint)] if blueprint is not None else [])
-    if web:
-        return [exe, "--serve-web", "--bind", "127.0.0.1", "--port", str(port),
-                "--web-viewer-port", str(web_viewer_port), *files]
-    return [exe, *files]
+def replay_command(path, blueprint=None) -> list[str]:
+    """The rerun command line that opens ``path`` in the native viewer, with a layout file."""
+    return [rerun_binary(), str(path)] + ([str(blueprint)] if blueprint is not None else [])
+
+
+def web_viewer_command(sources, web_viewer_port: int) -> list[str]:
+    """rerun hosting only its web viewer (HTML and Wasm) on 127.0.0.1:``web_viewer_port``.
+
+    Given only http:// sources, ``rerun --serve-web`` starts no gRPC proxy: the page loads the
+    files itself. (With a file path it starts a gRPC proxy that keeps a core 50-100 % busy
+    while idle; see docs/replay.md.)
+    """
+    return [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_viewer_port),
+            *[str(s) for s in sources]]
+
+
+def web_viewer_address(web_viewer_port: int, sources, renderer: str | None = "webgl") -> str:
+    """The web viewer's address that opens ``sources`` (http URLs of .rrd / .rbl files).
+
+    ``renderer="webgl"``: WebGL works everywhere, software rendering (SwiftShader) included;
+    WebGPU has no adapter on a machine without a GPU. None: the viewer's own choice.
+    """
+    q = [("url", str(s)) for s in sources] + ([("renderer", renderer)] if renderer else [])
+    return f"http://127.0.0.1:{int(web_viewer_port)}/?{urlencode(q, quote_via=quote)}"
 
 
 def _port(name: str, v: int) -> int:
@@ -278,31 +321,55 @@ def _port(name: str, v: int) -> int:
     return v
 
 
-def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 9090) -> int:
-    """Open a recording in the rerun viewer (``web``: serve the web viewer on 127.0.0.1); its exit code."""
-    p = Path(file)
+def _check_recording(p: Path) -> Path:
     if not p.is_file():
         raise ConfigError(f"replay: recording not found: {p}")
     with open(p, "rb") as f:
         head = f.read(4)
     if head[:3] != b"RRF":
         raise ConfigError(f"replay: {p} is not a rerun recording (.rrd); got a file starting with {head!r}")
+    return p
+
+
+def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 9090,
+           open_browser: bool = False) -> int:
+    """Open a recording in the rerun viewer; its exit code (130 after Ctrl-C or SIGTERM).
+
+    ``web``: serve it to rerun's web viewer instead, everything on 127.0.0.1 only: the
+    recording and the layout over HTTP on ``port``, the viewer page on ``web_viewer_port``
+    (0: a free port for either). The viewer's address goes to stdout, one line;
+    ``open_browser`` also opens it in the default browser.
+    """
+    p = _check_recording(Path(file))
     port, wport = _port("port", port), _port("web-viewer-port", web_viewer_port)
+    if open_browser and not web:
+        raise ConfigError("replay: --open opens the web viewer's address in a browser; it needs --web")
     with tempfile.TemporaryDirectory(prefix="wmr-sim-replay-") as tmp:
-        bp = write_blueprint(Path(tmp) / "wmr-sim.rbl")
-        return _run_viewer(replay_command(p, web=web, port=port, web_viewer_port=wport, blueprint=bp),
-                           web, port, wport, p)
+        bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME)
+        if web:
+            return serve_web([p], bp, port=port, web_viewer_port=wport, open_browser=open_browser)
+        return _run_until_stopped(_start(replay_command(p, blueprint=bp)))
 
 
-def _run_viewer(cmd: list[str], web: bool, port: int, wport: int, p: Path) -> int:
-    if web:
-        print(f"serving {p} on http://127.0.0.1:{wport} (gRPC 127.0.0.1:{port}); "
-              f"Ctrl-C to stop", file=sys.stderr, flush=True)
+def _start(cmd: list[str], **kw) -> subprocess.Popen:
     try:
-        proc = subprocess.Popen(cmd)
+        return subprocess.Popen(cmd, **kw)
     except OSError as exc:
         raise ReplayError(f"replay: cannot start {cmd[0]}: {exc.strerror or exc}") from None
 
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _run_until_stopped(proc: subprocess.Popen, on_ready=None) -> int:
+    """Wait for ``proc``; Ctrl-C or SIGTERM of this process stops it (exit code 130)."""
     def _term(signum, frame):     # `kill PID` of this command must not leave the viewer or server running
         raise KeyboardInterrupt
 
@@ -310,15 +377,212 @@ def _run_viewer(cmd: list[str], web: bool, port: int, wport: int, p: Path) -> in
     if threading.current_thread() is threading.main_thread():
         old = signal.signal(signal.SIGTERM, _term)
     try:
+        if on_ready is not None:
+            on_ready()
         return proc.wait()
     except KeyboardInterrupt:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        _stop(proc)
         return 130
     finally:
+        _stop(proc)
         if old is not None:
             signal.signal(signal.SIGTERM, old)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _claim(port: int, option: str) -> int:
+    """``port`` on 127.0.0.1 if nothing listens there (0: a free one), else a ReplayError naming ``option``."""
+    if port == 0:
+        return _free_port()
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise ReplayError(f"replay: 127.0.0.1:{port} is taken ({exc.strerror or exc}); choose another "
+                              f"with {option} (0: any free port)") from None
+    return port
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+class _FileHandler(http.server.BaseHTTPRequestHandler):
+    """GET/HEAD of a fixed set of files, for the web viewer's page on another port of this machine.
+
+    Answers only requests addressed to this machine by name (Host 127.0.0.1, localhost or [::1]:
+    no DNS rebinding), and lets only the viewer's page read across origins (CORS), so another web
+    page open in the same browser cannot read the recording.
+    """
+    server_version = "wmr-sim-replay"
+    protocol_version = "HTTP/1.1"
+    files: dict[str, Path] = {}
+    hosts: frozenset = frozenset()
+    origins: frozenset = frozenset()
+
+    def log_message(self, format, *args):     # quiet: the terminal shows the address and Ctrl-C only
+        pass
+
+    def _refuse(self, code: int, why: str) -> None:
+        body = (why + "\n").encode()
+        self.send_response(code)
+        self.send_header("Content-Type", "text/plain; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        if self.command != "HEAD":
+            self.wfile.write(body)
+
+    def _allowed(self) -> bool:
+        if self.headers.get("Host", "").lower() not in self.hosts:
+            self._refuse(403, "wrong host")
+            return False
+        origin = self.headers.get("Origin")
+        if origin is not None and origin not in self.origins:
+            self._refuse(403, "origin not allowed")
+            return False
+        return True
+
+    def _cors(self) -> None:
+        origin = self.headers.get("Origin")
+        if origin is not None:
+            self.send_header("Access-Control-Allow-Origin", origin)
+            self.send_header("Vary", "Origin")
+
+    def do_OPTIONS(self):
+        if not self._allowed():
+            return
+        self.send_response(204)
+        self._cors()
+        self.send_header("Access-Control-Allow-Methods", "GET, HEAD")
+        self.send_header("Access-Control-Allow-Headers", "*")
+        self.send_header("Content-Length", "0")
+        self.end_headers()
+
+    def do_HEAD(self):
+        self.do_GET()
+
+    def do_GET(self):
+        if not self._allowed():
+            return
+        f = self.files.get(self.path.split("?", 1)[0])
+        if f is None:
+            self._refuse(404, "not found")
+            return
+        try:
+            fh = open(f, "rb")
+        except OSError:
+            self._refuse(404, "not found")
+            return
+        with fh:
+            size = os.fstat(fh.fileno()).st_size
+            self.send_response(200)
+            self._cors()
+            self.send_header("Content-Type", "application/octet-stream")
+            self.send_header("Content-Length", str(size))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            if self.command != "HEAD":
+                try:
+                    shutil.copyfileobj(fh, self.wfile, 1 << 16)
+                except (BrokenPipeError, ConnectionResetError):
+                    pass
+
+
+class FileServer:
+    """Read-only HTTP server of fixed files on 127.0.0.1:``port`` (0: a free port), in a thread.
+
+    ``viewer_port``: the port of the page allowed to read them across origins (the web viewer).
+    """
+
+    HOSTNAMES = ("127.0.0.1", "localhost", "[::1]")
+
+    def __init__(self, files: dict[str, Path], port: int, viewer_port: int = 0):
+        names = {"/" + quote(name): Path(path) for name, path in files.items()}
+        try:
+            httpd = http.server.ThreadingHTTPServer(("127.0.0.1", port), _FileHandler, bind_and_activate=True)
+        except OSError as exc:
+            raise ReplayError(f"replay: cannot serve the recording on 127.0.0.1:{port} ({exc.strerror or exc}); "
+                              f"choose another port with --port (0: any free port)") from None
+        self.port = httpd.server_address[1]
+        httpd.RequestHandlerClass = type("Handler", (_FileHandler,), {
+            "files": names, "hosts": frozenset(f"{h}:{self.port}" for h in self.HOSTNAMES)})
+        self._httpd = httpd
+        self.allow_viewer(viewer_port)
+        httpd.daemon_threads = True
+        self._thread = threading.Thread(target=httpd.serve_forever, kwargs={"poll_interval": 0.5},
+                                        name="wmr-sim-replay-http", daemon=True)
+        self._thread.start()
+
+    def allow_viewer(self, viewer_port: int) -> None:
+        """Let the page served on ``viewer_port`` of this machine read the files (CORS)."""
+        self._httpd.RequestHandlerClass.origins = frozenset(f"http://{h}:{viewer_port}" for h in self.HOSTNAMES)
+
+    def url(self, name: str) -> str:
+        return f"http://127.0.0.1:{self.port}/{quote(name)}"
+
+    def close(self) -> None:
+        self._httpd.shutdown()
+        self._httpd.server_close()
+        self._thread.join(5)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def serve_web(files, blueprint=None, *, port: int = 9876, web_viewer_port: int = 9090,
+              open_browser: bool = False, out=None) -> int:
+    """Serve recordings (and a layout) to rerun's web viewer on 127.0.0.1 until Ctrl-C or SIGTERM.
+
+    ``files`` (.rrd) and ``blueprint`` (.rbl) are served read-only over HTTP on ``port``; the rerun
+    binary hosts only its web viewer on ``web_viewer_port`` (no gRPC proxy), whose page loads them.
+    Prints the viewer's address to ``out`` (stdout) once the page is served, and opens it with
+    ``open_browser``. Returns 130 when stopped, else the viewer's exit code.
+    """
+    files = [Path(f) for f in files]
+    served: dict[str, Path] = {}
+    for f in files:
+        name = f.name if f.name not in served else f"{len(served)}-{f.name}"
+        served[name] = f
+    if blueprint is not None:
+        served[BLUEPRINT_NAME] = Path(blueprint)
+    if port != 0 and port == web_viewer_port:
+        raise ConfigError(f"replay: --port and --web-viewer-port are both {port}; they must differ")
+    with FileServer(served, port) as fs:
+        wport = _claim(web_viewer_port, "--web-viewer-port")
+        fs.allow_viewer(wport)
+        sources = [fs.url(name) for name in served]
+        address = web_viewer_address(wport, sources)
+        env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "warn"))
+        proc = _start(web_viewer_command(sources, wport), env=env, stdin=subprocess.DEVNULL)
+
+        def ready():
+            t = time.monotonic()
+            while not _listening(wport):
+                if proc.poll() is not None:
+                    raise ReplayError(f"replay: the rerun web viewer exited with code {proc.returncode} before "
+                                      f"serving on 127.0.0.1:{wport}")
+                if time.monotonic() - t > START_TIMEOUT_S:
+                    raise ReplayError(f"replay: the rerun web viewer did not listen on 127.0.0.1:{wport} "
+                                      f"within {START_TIMEOUT_S:.0f} s")
+                time.sleep(0.05)
+            print(address, file=out or sys.stdout, flush=True)
+            print(f"serving {', '.join(str(f) for f in files)} on 127.0.0.1 (viewer :{wport}, files :{fs.port}); "
+                  f"from another machine: ssh -N -L {wport}:127.0.0.1:{wport} -L {fs.port}:127.0.0.1:{fs.port} "
+                  f"HOST, then open the address; Ctrl-C to stop", file=sys.stderr, flush=True)
+            if open_browser:
+                import webbrowser
+                if not webbrowser.open(address):
+                    print("replay: no browser found to open the address; open it yourself", file=sys.stderr,
+                          flush=True)
+
+        return _run_until_stopped(proc, on_ready=ready)

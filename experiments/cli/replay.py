@@ -1,4 +1,4 @@
-"""``wmr-sim replay FILE.rrd [--web]``: open a recording in the rerun viewer."""
+"""``wmr-sim replay FILE.rrd [--web [--open]]``: open a recording in the rerun viewer."""
 from __future__ import annotations
 
 __all__ = ["add_parser", "cmd_replay"]
@@ -6,14 +6,23 @@ __all__ = ["add_parser", "cmd_replay"]
 
 def cmd_replay(a) -> int:
     from wmr_sim.recording import replay
-    return replay(a.file, web=a.web, port=a.port, web_viewer_port=a.web_viewer_port)
+    return replay(a.file, web=a.web, port=a.port, web_viewer_port=a.web_viewer_port, open_browser=a.open)
 
 
 def add_parser(sub) -> None:
-    s = sub.add_parser("replay", help="open a rerun recording (.rrd) in the viewer, or serve the web viewer "
-                                      "on 127.0.0.1")
+    s = sub.add_parser("replay", help="open a rerun recording (.rrd) in the viewer, or serve it to the web viewer "
+                                      "on 127.0.0.1",
+                       description="Open a recording in the native rerun viewer, or (--web) serve it to rerun's "
+                                   "web viewer on 127.0.0.1 only and print the address that shows it. "
+                                   "From another machine: ssh -N -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 "
+                                   "HOST, then open the printed address (docs/replay.md).")
     s.add_argument("file", metavar="FILE.rrd")
-    s.add_argument("--web", action="store_true", help="serve the web viewer (bound to 127.0.0.1 only)")
-    s.add_argument("--port", type=int, default=9876, help="gRPC port of the web mode (default 9876)")
-    s.add_argument("--web-viewer-port", type=int, default=9090, help="HTTP port of the web viewer (default 9090)")
+    s.add_argument("--web", action="store_true",
+                   help="serve the web viewer and the recording on 127.0.0.1 only; print the viewer's address")
+    s.add_argument("--open", action="store_true", help="with --web: also open the address in the default browser")
+    s.add_argument("--port", type=int, default=9876,
+                   help="with --web: HTTP port that serves the recording file to the viewer (default 9876; "
+                        "0: any free port)")
+    s.add_argument("--web-viewer-port", type=int, default=9090,
+                   help="with --web: HTTP port of the web viewer page (default 9090; 0: any free port)")
     s.set_defaults(func=cmd_replay)
