@@ -317,3 +317,14 @@ def test_user_mjcf_file_and_its_errors(capsys, tmp_path):
     assert "line" in line.lower() or "xml" in line.lower(), line
     missing = one_line(capsys, "run", "--set", f"plant.mjcf={tmp_path / 'none.xml'}")
     assert "none.xml" in missing, missing
+
+
+def test_docs_sweeps_lists_every_run_key():
+    """docs/sweeps.md is the one list of run keys users read: every key of the table must be in it."""
+    import re
+
+    from wmr_sim.run import parameters
+    doc = (ROOT / "docs" / "sweeps.md").read_text()
+    listed = set(re.findall(r"`([A-Za-z0-9_.:<>-]+)`", doc))
+    missing = [k for k in parameters() if k not in listed]
+    assert not missing, f"run keys missing from docs/sweeps.md: {missing}"
