@@ -6,7 +6,9 @@ the paper figure it reproduces), ``OUT/results.json`` (every number in the
 report) and ``OUT/recordings/*.rrd`` (one per manoeuvre, rerun viewer:
 ``wmr-sim replay FILE.rrd``), and a "Beyond the paper" section
 (:mod:`experiments.beyond`: coupled LQ-MPC under a one-wheel disturbance,
-noise and the T-filter, stiction, path tracking). Nothing in the report is typed in: every figure
+noise and the T-filter, stiction, path tracking), and a "Robustness on the robot's hardware" section
+(:mod:`experiments.robustness`: a population of robots with the PIC32 delays and a battery, paper
+and identified designs; the computation delay from 0 to one period). Nothing in the report is typed in: every figure
 and number is computed here by running the code. Wall-clock times are
 printed, never stored, so that two runs give bit-identical results.
 
@@ -30,6 +32,7 @@ from wmr_sim.store import atomic_write_text, check_folder, jsonable
 
 from . import figures
 from .beyond import beyond_section
+from .robustness import robustness_section
 from .manoeuvres import cornering_metrics, cornering_setpoints, track
 from .paper import CONTROLLER_LABELS, ENERGY_BENEFIT_CLAIM_PCT, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4
 from .table4 import CONTROLLERS, table4
@@ -155,7 +158,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     results: dict = {"paper": "Huynh, Verlinden, Vande Wouwer (2017), J. Intell. Robot. Syst."}
     figs: list[dict] = []
     fig_funcs = list(figures.ALL)
-    n_tasks = 5 + len(fig_funcs) + len(CONTROLLERS)
+    n_tasks = 6 + len(fig_funcs) + len(CONTROLLERS)
     with progress(n_tasks, "reproduce") as bar:
         ident = identify(timestep=timestep)
         results["identification"] = ident.as_dict()
@@ -189,6 +192,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
                                 "rows": corner}
         beyond_lines, results["beyond"] = beyond_section(out, rrd)
         bar.update(1)
+        robust_lines, results["robustness"] = robustness_section(out)
+        bar.update(1)
     pm = controllers.pid_phase_margin()
     pmc = controllers.pid_phase_margin(continuous=True)
     nc40 = controllers.build("lqmpc", {"nc": 40, "constrained": True}).params["mcas_rows"]
@@ -198,7 +203,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
 
     report, extra = _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd)
     results.update(extra)
-    report += beyond_lines
+    report += beyond_lines + robust_lines
     atomic_write_text(out / "results.json", json.dumps(jsonable(results), indent=1, sort_keys=True))
     atomic_write_text(out / "report.md", "\n".join(report) + "\n")
     n_fig = len(list(figdir.glob("*.png")))

@@ -75,13 +75,20 @@ def test_mujoco_delay_is_rounded_to_the_physics_step_and_changes_the_response():
 
 
 def test_pic32_delays_are_the_papers_per_controller():
-    for name, d in (("pid", 0.001), ("gpc", 0.0067), ("lqmpc", 0.004)):
+    # Paper: PID "approximately 0.001 s" (section 4), constrained GPC 0.0067 s (section 5), LQ-MPC with
+    # saturations 0.004 s (section 6); the coupled law never ran on the PIC32 (assumed: LQ-MPC's).
+    for name, d in (("pid", 0.001), ("gpc", 0.0067), ("lqmpc", 0.004), ("lqmpc-mimo", 0.004)):
         tr = simulate(RunDef.from_keys({"controller": name, "plant.kind": "linear", "loop.delay": "pic32",
                                         "setpoint.duration": 1.5}))
         assert tr.delay_s[0] == d, name
+
+
+def test_pic32_delay_of_an_outside_law_is_refused(monkeypatch):
+    from pathlib import Path
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
     from wmr_sim.errors import ConfigError
     with pytest.raises(ConfigError, match="pic32"):
-        simulate(RunDef.from_keys({"controller": "lqmpc-mimo", "plant.kind": "linear", "loop.delay": "pic32"}))
+        simulate(RunDef.from_keys({"controller": "lqi_law:LQI", "plant.kind": "linear", "loop.delay": "pic32"}))
 
 
 def test_measured_delay_is_scaled_compute_time_and_counts_overruns():

@@ -40,9 +40,10 @@ ALIAS_PREFIX = "controllers."
 #: Named delays of ``loop.delay``; the paper's iteration times on the PIC32 at 80 MHz [s], per controller:
 #: PID 0.001 s (section 4, "The computation time for one PID iteration was approximately 0.001 s"),
 #: GPC 0.0067 s with constraints (section 5, Fig. 16 discussion), LQ-MPC 0.004 s with saturations
-#: (section 6, Fig. 21 discussion). The coupled law was not run on the robot: it has no figure.
+#: (section 6, Fig. 21 discussion). The coupled law was not run on the robot: it is ASSUMED to take
+#: LQ-MPC's 4 ms (the same saturated law, a 2x2 gain instead of two scalars; no figure in the paper).
 DELAY_NAMES = ("pic32", "measured")
-PIC32_DELAY_S = {"pid": 0.001, "gpc": 0.0067, "lqmpc": 0.004}
+PIC32_DELAY_S = {"pid": 0.001, "gpc": 0.0067, "lqmpc": 0.004, "lqmpc-mimo": 0.004}
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ def parameters() -> dict[str, Param]:
               "friction feedforward of the controller (default: the nominal 0.66 V on MuJoCo, 0 on linear; "
               "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop"))
     add(Param("loop.delay", "delay", 0.0, "s", "computation delay: the voltage computed at t_k reaches the "
-              "motor at t_k + delay; 'pic32': the paper's iteration times (PID 1 ms, GPC 6.7 ms, LQ-MPC 4 ms); "
+              "motor at t_k + delay; 'pic32': the paper's iteration times (PID 1 ms, GPC 6.7 ms, LQ-MPC 4 ms, assumed for the coupled law); "
               "'measured': each sample's compute time x loop.cpu_scale", choices=DELAY_NAMES, group="loop"))
     add(Param("loop.cpu_scale", "real", 1.0, "-", "with loop.delay = 'measured': the target's slowness "
               "against this machine (compute time factor)", group="loop"))

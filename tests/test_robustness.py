@@ -1,0 +1,74 @@
+"""The robustness section (experiments/robustness.py): common random numbers, the band fractions
+recounted by hand from the rows, the delay study's zero-delay point against a plain run, the shipped sweep."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def section(tmp_path_factory):
+    from experiments import robustness as rb
+    out = tmp_path_factory.mktemp("rob")
+    pop = rb.run_population(samples=2, executor="local")
+    dly = rb.run_delay(executor="local")
+    return {"out": out, "pop": pop, "dly": dly, "rb": rb}
+
+
+def test_every_law_and_design_meets_the_same_robots(section):
+    pop = section["pop"]
+    assert len(pop) == 2 * 4 * 2 and all(r["status"] == "ok" for r in pop), [r["error"] for r in pop]
+    keys = ("model.mass_scale", "model.tyre_friction", "model.armature", "friction.compensation_v",
+            "battery.v_open", "battery.r_internal")
+    for s in (0, 1):
+        robots = {tuple(r[k] for k in keys) for r in pop if r["sample"] == s}
+        assert len(robots) == 1                       # one robot per draw, met by all 8 law/design pairs
+    assert {r["loop.delay"] for r in pop} == {"pic32"}
+
+
+def test_band_fractions_recounted_by_hand(section):
+    rb, pop = section["rb"], section["pop"]
+    pn = rb.population_numbers(pop)
+    paper_gpc = {"rise": 0.33, "umax": 3.1}           # Table 4 (paper)
+    rows = [r for r in pop if r["controller"] == "gpc" and r["design.model"] == "paper"]
+    inside = [abs(r["rise_time_s_left"] - paper_gpc["rise"]) <= 0.08 and r["overshoot_pct_left"] <= 2.0
+              and abs(r["max_abs_input_v_left"] / paper_gpc["umax"] - 1) <= 0.2 and r["final_error_counts_left"] <= 2
+              for r in rows]
+    assert pn["gpc/paper"]["inside_all_pct"] == pytest.approx(100.0 * sum(inside) / len(inside))
+    assert pn["gpc/identified"]["design_tau_median_s"] > 0.07
+
+
+def test_delay_study_zero_delay_is_the_plain_run(section):
+    from wmr_sim.run import RunDef, simulate, trace_metrics
+    rb, dly = section["rb"], section["dly"]
+    dn = rb.delay_numbers(dly)
+    rd = RunDef.from_keys({"controller": "gpc"})
+    m = trace_metrics(simulate(rd), rd)
+    assert dn["gpc"]["delay_s"][0] == 0.0
+    assert dn["gpc"]["max_abs_input_v"][0] == m["max_abs_input_v_left"]
+    assert dn["gpc+comp"]["max_abs_input_v"][0] == m["max_abs_input_v_left"]   # nothing to compensate at 0
+    assert dn["gpc"]["max_abs_input_v"][-1] > dn["gpc"]["max_abs_input_v"][0]  # a full period costs input
+    assert abs(dn["gpc+comp"]["max_abs_input_v"][-1] - m["max_abs_input_v_left"]) < \
+        abs(dn["gpc"]["max_abs_input_v"][-1] - m["max_abs_input_v_left"])
+
+
+def test_section_writes_its_figures_and_text(section, tmp_path, monkeypatch):
+    rb = section["rb"]
+    monkeypatch.setattr(rb, "run_population", lambda samples, executor: section["pop"])
+    monkeypatch.setattr(rb, "run_delay", lambda executor: section["dly"])
+    lines, res = rb.robustness_section(tmp_path, samples=2)
+    assert (tmp_path / "figures" / "robustness_population.png").stat().st_size > 10_000
+    assert (tmp_path / "figures" / "robustness_delay.png").stat().st_size > 10_000
+    text = "\n".join(lines)
+    assert "## Robustness on the robot's hardware" in text and "PIC32" in text
+    assert res["samples"] == 2 and set(res["population"]) == {f"{law}/{d}" for law in rb.LAWS
+                                                              for d in ("paper", "identified")}
+
+
+def test_the_shipped_full_study_parses_to_800_runs():
+    from wmr_sim.sweep import expand, load_spec
+    runs = expand(load_spec(ROOT / "experiments" / "sweeps" / "robustness.toml"))
+    assert len(runs) == 800
