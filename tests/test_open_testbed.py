@@ -101,7 +101,7 @@ def test_param_values_are_parsed_int_float_bool_string():
     (["--controller", "lqi_law:LQI", "--param", "r=-1"], ["lqi_law:LQI", "ValueError", "r"]),
     (["--controller", "lqi_law:LQI", "--param", "nope=1"], ["nope", "q_angle"]),
     (["--controller", "broken_laws:NaNLaw"], ["broken_laws:NaNLaw", "finite"]),
-    (["--controller", "broken_laws:NoPreview"], ["preview", "int >= 1"]),
+    (["--controller", "broken_laws:NoPreview"], ["preview", "[1, 10000]"]),
     (["--controller", "broken_laws:Raises"], ["broken_laws:Raises", "ZeroDivisionError"]),
 ])
 def test_outside_controller_failures_are_one_line(capsys, tmp_path, monkeypatch, argv, words):
