@@ -90,6 +90,11 @@ class Trace:
     supply: np.ndarray | None = None
     #: (N,) computation delay [s] applied at each sample (only with a delay).
     delay_s: np.ndarray | None = None
+    #: (N, 3) the pose estimated from the odometer counts x [m], y [m], heading [rad], relative to the start
+    #: (MuJoCo runs of :func:`wmr_sim.run.simulate`; :mod:`wmr_sim.odometry`).
+    pose_est: np.ndarray | None = None
+    #: The path plan of a path run (:class:`wmr_sim.paths.PathSetpoints`; not stored).
+    plan: object = None
 
     @property
     def ts(self) -> float:
@@ -107,6 +112,9 @@ class Trace:
         for name in ("supply", "delay_s"):
             if getattr(self, name) is not None:
                 cols[name] = getattr(self, name)
+        if self.pose_est is not None:
+            for j, name in enumerate(("x", "y", "yaw")):
+                cols[f"pose_est_{name}"] = self.pose_est[:, j]
         return cols
 
 
@@ -138,7 +146,7 @@ def control_substeps(control_period: float, timestep: float) -> int:
 def run_closed_loop(plant: Plant, controllers, reference, *, control_period: float = TS_PAPER,
                     friction_ff: float | None = None, reset: bool = True,
                     record_bodies: bool = False, disturbance=None, delay=0.0, cpu_scale: float = 1.0,
-                    power=None) -> Trace:
+                    power=None, reference_hook=None) -> Trace:
     """Run ``controllers`` (one per wheel, or one coupled law) against ``plant`` over the ``reference``.
 
     Parameters
@@ -174,6 +182,11 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     power : PowerStage, optional
         Motor driver and battery between the command and the motor (:mod:`wmr_sim.power`);
         ``trace.voltage`` is then what the bridge delivered and ``trace.supply`` the bus voltage.
+    reference_hook : callable, optional
+        ``hook(k, sample) -> (offset_left, offset_right)`` [rad] called at each sample after the plant
+        is sampled: the offsets are added to the wheel set points from sample k on (and to their
+        preview), e.g. by an outer pose loop (:mod:`wmr_sim.pose`); ``trace.ref`` records the set
+        points actually given.
 
     Returns
     -------
@@ -248,18 +261,26 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
         plant.reset()
         for c in controllers:
             c.reset()
+    if reference_hook is not None:
+        ref = ref.copy()                                 # the set points actually given, offsets included
     with plant.session():
         for k in range(n):
             plant.sample(out, k)
             if names:
                 plant.sample_bodies(out, k)
             yl, yr = float(y[k, 0]), float(y[k, 1])      # Python floats: scalar laws run faster on them
+            if reference_hook is None:
+                wl, wr = rl[k:k + pl], rr[k:k + pr]
+            else:
+                ol, orr = reference_hook(k, out)
+                wl, wr = rl[k:k + pl] + ol, rr[k:k + pr] + orr
+                ref[k, 0], ref[k, 1] = wl[0], wr[0]
             t0 = clock()
             if mimo:
-                ul, ur = cl.step2(yl, yr, rl[k:k + pl], rr[k:k + pr])
+                ul, ur = cl.step2(yl, yr, wl, wr)
             else:
-                ul = cl.step(yl, rl[k:k + pl])
-                ur = cr.step(yr, rr[k:k + pr])
+                ul = cl.step(yl, wl)
+                ur = cr.step(yr, wr)
             step_ns[k] = clock() - t0
             if not (isfinite(ul) and isfinite(ur)):
                 raise InputError(f"controller output at t = {k * control_period:.3f} s: expected finite "

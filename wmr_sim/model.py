@@ -87,6 +87,7 @@ class RobotIndex:
     wheel_radius: float         # tyre outer radius [m], from the tyre geom
     odometer_radius: float      # odometer wheel radius [m], from the odometer geom
     track_width: float          # distance between the wheel centres [m], from the body positions
+    odometer_track: float = 0.0  # lateral distance between the odometer wheels [m], from the body positions
 
 
 def check_names(m: mujoco.MjModel, source: str = "model") -> None:
@@ -111,6 +112,8 @@ def index(m: mujoco.MjModel, source: str = "model") -> RobotIndex:
     odo_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "left_odometer_wheel")
     lb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "left_wheel")
     rb = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "right_wheel")
+    lo = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "left_odometer")
+    ro = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "right_odometer")
     return RobotIndex(
         wheel_qpos=np.array([m.jnt_qposadr[j] for j in wheels]),
         wheel_dof=np.array([m.jnt_dofadr[j] for j in wheels]),
@@ -122,6 +125,7 @@ def index(m: mujoco.MjModel, source: str = "model") -> RobotIndex:
         wheel_radius=float(m.geom_size[tyre][0]),
         odometer_radius=float(m.geom_size[odo_geom][0]),
         track_width=float(abs(m.body_pos[lb][1] - m.body_pos[rb][1])),
+        odometer_track=float(abs(m.body_pos[lo][1] - m.body_pos[ro][1])),
     )
 
 

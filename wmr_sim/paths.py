@@ -31,10 +31,13 @@ On the arc-length grid the speed is the largest one that respects
   from rest to rest (forward and backward passes, constant acceleration per
   grid interval, so the time and the position within an interval are exact).
 
-The rim acceleration also has a term v^2 (dkappa/ds) b/2 where the curvature
-changes; it is not bounded by the profile (:attr:`PathSetpoints.max_rim_accel`
-reports what it is); the rounded square's curvature ramps (clothoid transitions,
-``transition``) keep it finite.
+- the rim acceleration's part from curvature change, v^2 |dkappa/ds| b/2: at most half
+  of ``a_max`` (the speed is capped where the curvature changes), the tangential
+  acceleration bound being what is left of ``a_max`` there.
+
+:attr:`PathSetpoints.max_rim_accel` reports the sampled set points' largest rim
+acceleration; the rounded square's curvature ramps (clothoid transitions,
+``transition``) keep dkappa/ds finite.
 
 Paths
 -----
@@ -314,14 +317,25 @@ class PathSetpoints:
         return float(np.max(np.abs(acc))) if len(acc) else 0.0
 
 
+#: Share of the rim acceleration budget the curvature-change term v^2 |dkappa/ds| b/2 may take.
+CURVATURE_RATE_SHARE = 0.5
+
+
 def _speed_profile(kappa: np.ndarray, ds: float, hb: float, v_max: float, a_max: float, a_lat: float):
-    """Speed on the arc-length grid: limits, then forward and backward acceleration passes, rest to rest."""
+    """Speed on the arc-length grid: limits, then forward and backward acceleration passes, rest to rest.
+
+    The rim acceleration is (1 + |kappa| b/2) dv/dt + v^2 |dkappa/ds| b/2: the speed is capped where the
+    curvature changes so that the second term takes at most :data:`CURVATURE_RATE_SHARE` of ``a_max``,
+    and the tangential acceleration gets what is left there.
+    """
     k = np.abs(kappa)
     gain = 1.0 + k * hb                                   # faster rim speed / centre speed
+    dk = np.abs(np.gradient(kappa, ds)) * hb if len(kappa) > 1 else np.zeros_like(k)
     with np.errstate(divide="ignore"):
         v_lat = np.where(k > 0, np.sqrt(a_lat / np.where(k > 0, k, 1.0)), np.inf)
-    v_lim = np.minimum(v_max / gain, v_lat)
-    acc = a_max / gain                                    # centre acceleration bound of each interval
+        v_dk = np.where(dk > 0, np.sqrt(CURVATURE_RATE_SHARE * a_max / np.where(dk > 0, dk, 1.0)), np.inf)
+    v_lim = np.minimum(np.minimum(v_max / gain, v_lat), v_dk)
+    acc = (a_max - v_lim * v_lim * dk) / gain             # centre acceleration bound of each interval
     n = len(k)
     v = v_lim.copy()
     v[0] = 0.0
@@ -406,6 +420,57 @@ def path_setpoints(path: PlanarPath, wheel_radius: float, track_width: float, *,
         omega=np.concatenate([np.zeros(n0), omega, np.zeros(nh)]),
         path=path, t_start=n0 * ts, t_end=(n0 + nmove) * ts, wheel_radius=r, track_width=b,
         limits={"v_max": v_max, "a_max": a_max, "a_lat": a_lat})
+
+
+def from_waypoints(xy, name: str = "waypoints", ds: float = DS) -> PlanarPath:
+    """A smooth path through way-points (N, 2) [m]: a cubic spline in the chord length, resampled every ``ds``.
+
+    Placed so that it starts at the robot's rest pose (first point at the origin, initial heading 0).
+    """
+    from scipy.interpolate import CubicSpline
+    p = np.asarray(xy, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 3 or not np.all(np.isfinite(p)):
+        raise ConfigError(f"way-points: expected at least 3 finite rows of x, y [m], got shape {p.shape}")
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    if np.any(seg <= 1e-9):
+        raise ConfigError("way-points: two consecutive points coincide")
+    u = np.concatenate([[0.0], np.cumsum(seg)])
+    sx, sy = CubicSpline(u, p[:, 0]), CubicSpline(u, p[:, 1])
+    uu = np.linspace(0.0, u[-1], max(int(u[-1] / (ds / 4)), 16) + 1)
+    dx, dy = sx(uu, 1), sy(uu, 1)
+    ddx, ddy = sx(uu, 2), sy(uu, 2)
+    sp = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(sx(uu)), np.diff(sy(uu))))])
+    kappa_u = (dx * ddy - dy * ddx) / np.maximum(np.hypot(dx, dy), 1e-12) ** 3
+    n = max(int(round(sp[-1] / ds)), 1)
+    cells = np.interp((np.arange(n) + 0.5) * (sp[-1] / n), sp, kappa_u)
+    path = _from_curvature(name, cells, sp[-1] / n, closed=False)
+    return path
+
+
+def from_waypoints_file(path) -> PlanarPath:
+    """:func:`from_waypoints` of a CSV file of x, y [m] (a header line is allowed); ConfigError naming the file."""
+    from pathlib import Path
+    p = Path(path)
+    try:
+        rows = [ln for ln in p.read_text(encoding="utf-8").splitlines() if ln.strip()]
+    except FileNotFoundError:
+        raise ConfigError(f"setpoint.path: file not found: {p}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"setpoint.path {p}: cannot be read: {exc}") from None
+    pts = []
+    for i, ln in enumerate(rows):
+        parts = [c.strip() for c in ln.replace(";", ",").split(",")]
+        try:
+            x, y = float(parts[0]), float(parts[1])
+        except (ValueError, IndexError):
+            if i == 0:
+                continue                                    # a header
+            raise ConfigError(f"setpoint.path {p}: line {i + 1}: expected x, y numbers, got {ln!r}") from None
+        pts.append((x, y))
+    try:
+        return from_waypoints(pts, name=p.stem)
+    except ConfigError as exc:
+        raise ConfigError(f"setpoint.path {p}: {exc}") from None
 
 
 def plant_path_setpoints(plant, path: PlanarPath, **kw) -> PathSetpoints:

@@ -37,7 +37,7 @@ __all__ = ["jsonable", "check_writable", "check_folder", "atomic_path", "atomic_
 
 #: Trace arrays written to each run's .npz (plus ``meta_json``, a JSON string, and ``body_names``).
 TRACE_ARRAYS = ("t", "ref", "y", "counts", "theta", "u", "voltage", "current", "omega", "energy",
-                "pose", "step_us", "fallbacks", "body_pos", "body_quat", "supply", "delay_s")
+                "pose", "step_us", "fallbacks", "body_pos", "body_quat", "supply", "delay_s", "pose_est")
 
 
 def _umask() -> int:

@@ -22,7 +22,7 @@ from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, check_value, controller_names
 __all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
 
 _PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf", "battery.v_open",
-                      "battery.r_internal")
+                      "battery.r_internal", "pose.feedback", "odometry.track_scale", "odometry.distance_scale")
 _PLANT_ONLY_LINEAR = ("plant.K", "plant.tau", "plant.quantise")
 _ROBOT_GROUPS = ("model", "motor", "friction", "odometer")
 
@@ -45,6 +45,9 @@ def check_combination(cfg: dict, source: str) -> None:
         if bad:
             raise ConfigError(f"{source}: {bad[0]} applies to the MuJoCo plant, but this run has "
                               f"plant.kind = 'linear' (it takes plant.K, plant.tau, plant.quantise)")
+        if cfg.get("setpoint.kind") == "path":
+            raise ConfigError(f"{source}: setpoint.kind = 'path' needs the robot's pose: the MuJoCo plant "
+                              f"(the linear plant has none)")
     else:
         bad = [k for k in cfg if k in _PLANT_ONLY_LINEAR]
         if bad:

@@ -28,7 +28,9 @@ __all__ = ["Param", "parameters", "lookup", "check_value", "parse_text", "model_
            "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY", "CONTROLLER_NAMES", "SETPOINT_KINDS", "PLANT_KINDS",
            "ACTUATIONS", "PAPER_STEP", "TS", "tuning_owner", "controller_names", "controller_param", "ALIAS_PREFIX"]
 
-SETPOINT_KINDS = ("step", "ramp", "trapezoid")
+SETPOINT_KINDS = ("step", "ramp", "trapezoid", "path")
+#: Named paths of ``setpoint.path`` (wmr_sim.paths; else a CSV file of x, y way-points [m]).
+PATH_NAMES = ("eight", "square", "circle")
 PLANT_KINDS = ("mujoco", "linear")
 ACTUATIONS = ("callback", "native")
 #: Table 2's nominal vertical tyre force [N] and g [m/s^2]: MuJoCo's direct solref is per unit
@@ -97,6 +99,8 @@ MODEL_PARAMS = {
     "tyre_damping": ("N s/m", "vertical tyre damping, solref[1] = -c / (10 N / g) (model: critical)"),
     "caster_friction": ("-", "friction coefficient of the steel-ball caster"),
     "armature": ("kg m^2", "reflected rotor inertia on each wheel joint (model README, 'Armature')"),
+    "odometer_x": ("m", "longitudinal position of both odometer wheels in the frame (model: -0.07, 70 mm behind "
+                         "the axle, estimated; 0 puts them on the axle line, where turning does not scrub them)"),
 }
 
 
@@ -117,6 +121,7 @@ def model_nominals() -> dict:
         "tyre_damping": float(-tyre.solref[1] * m_n) if tyre.solref[1] < 0 else float("nan"),
         "caster_friction": float(s.geom("caster_ball").friction[0]),
         "armature": float(s.joint("left_wheel").armature),
+        "odometer_x": float(s.body("left_odometer").pos[0]),
     }
 
 
@@ -175,6 +180,24 @@ def parameters() -> dict[str, Param]:
               nominal=4.0))
     add(Param("setpoint.right_scale", "real", 1.0, "-",
               "right wheel set point = right_scale * left (-1: turn in place)", group="setpoint"))
+    add(Param("setpoint.path", "str", "eight", "", "with setpoint.kind = 'path': 'eight' (Bernoulli, 1 m), "
+              "'square' (1 m, 0.2 m corners), 'circle' (0.5 m) or a CSV file of x, y way-points [m]",
+              group="setpoint"))
+    add(Param("path.v_max", "real", 0.3, "m/s", "path: rim speed limit of the faster wheel", group="path"))
+    add(Param("path.a_max", "real", 0.6, "m/s^2", "path: rim acceleration limit (tangential and from "
+              "curvature change)", group="path"))
+    add(Param("path.a_lat", "real", 0.6, "m/s^2", "path: lateral acceleration limit", group="path"))
+    add(Param("path.hold", "real", 1.0, "s", "path: hold at the end", group="path"))
+    add(Param("pose.feedback", "choice", "none", choices=("none", "odometry", "truth"), group="pose",
+              doc="path following: 'none' (the wheel set points of the plan, open loop in the pose), "
+                  "'odometry' (Kanayama's law on the odometry estimate) or 'truth' (on the true pose)"))
+    add(Param("pose.k_x", "real", 5.0, "1/s", "Kanayama gain on the longitudinal error", group="pose"))
+    add(Param("pose.k_y", "real", 64.0, "1/m^2", "Kanayama gain on the lateral error", group="pose"))
+    add(Param("pose.k_psi", "real", 16.0, "1/m", "Kanayama gain on the heading error", group="pose"))
+    add(Param("odometry.track_scale", "real", 1.0, "-", "odometry's assumed odometer track / the true one "
+              "(a miscalibrated estimator)", group="odometry"))
+    add(Param("odometry.distance_scale", "real", 1.0, "-", "odometry's assumed distance per count / the true "
+              "one", group="odometry"))
     add(Param("plant.kind", "choice", "mujoco", choices=PLANT_KINDS, group="plant"))
     add(Param("plant.actuation", "choice", "callback", choices=ACTUATIONS, group="plant",
               doc="MuJoCo motor model: Python callback (reference) or native dcmotor"))
@@ -233,6 +256,15 @@ BOUNDS = {
     "loop.friction_ff": (0.0, 12.0, False, "the 12 V supply"),
     "seed": (0, 2 ** 63 - 1, False, "numpy seeds are non-negative"),
     "loop.cpu_scale": (0.0, 1e4, _POS, "the target 10 000 x slower than this machine"),
+    "path.v_max": (0.0, 5.0, _POS, "m/s: 5 x the motors' no-load rim speed"),
+    "path.a_max": (0.0, 50.0, _POS, "m/s^2"),
+    "path.a_lat": (0.0, 50.0, _POS, "m/s^2"),
+    "path.hold": (0.0, 60.0, False, "s"),
+    "pose.k_x": (0.0, 1e3, False, "1/s"),
+    "pose.k_y": (0.0, 1e5, False, "1/m^2"),
+    "pose.k_psi": (0.0, 1e3, False, "1/m"),
+    "odometry.track_scale": (0.5, 2.0, False, "a track wrong by more than 2 x is not a calibration error"),
+    "odometry.distance_scale": (0.5, 2.0, False, "a count size wrong by more than 2 x is not a calibration error"),
     "driver.pwm_bits": (0, 16, False, "a 16-bit PWM is finer than any motor driver"),
     "driver.deadband_v": (0.0, 12.0, False, "the 12 V supply"),
     "battery.v_open": (0.0, 48.0, _POS, "the motors are rated 12 V"),
@@ -247,6 +279,7 @@ BOUNDS = {
     "model.tyre_damping": (0.0, 1e7, False, "N s/m"),
     "model.caster_friction": (0.0, 10.0, False, "-"),
     "model.armature": (0.0, 10.0, False, "kg m^2"),
+    "model.odometer_x": (-0.2, 0.2, False, "m: within the frame"),
     "motor.R": (0.0, 1e3, _POS, "ohm"),
     "motor.L": (0.0, 10.0, _POS, "H"),
     "motor.Km": (0.0, 100.0, _POS, "N m/A"),

@@ -10,6 +10,7 @@ checks, Table 4), by the names documented in ``docs/sweeps.md``.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -25,7 +26,9 @@ WHEEL_METRICS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_inp
                  "final_error_rad", "rms_error_rad", "electrical_energy_j", "slip_rad",
                  "final_error_counts", "peak_terminal_voltage_v", "peak_slip_rad")
 #: Per-run metrics.
-RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_max_s", "deadline_overruns")
+RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_max_s", "deadline_overruns",
+               "odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
+               "final_position_error_m", "final_heading_error_deg")
 METRIC_NAMES = tuple(f"{m}_{s}" for m in WHEEL_METRICS for s in SIDES) + RUN_METRICS
 _STEP_METRICS = WHEEL_METRICS[:6]
 
@@ -85,6 +88,11 @@ def make_edit(model: dict):
         if "armature" in model:
             for j in ("left_wheel", "right_wheel"):
                 spec.joint(j).armature = model["armature"]
+        if "odometer_x" in model:
+            for b in ("left_odometer", "right_odometer"):
+                pos = np.array(spec.body(b).pos, dtype=float)
+                pos[0] = model["odometer_x"]
+                spec.body(b).pos = pos
 
     return edit
 
@@ -176,10 +184,54 @@ def design_model(rd):
     return design_model_for(rd, kind)
 
 
+_PLANS: dict = {}
+
+
+def _named_path(name: str):
+    from .. import paths
+    from .keys import PATH_NAMES
+    if name == "eight":
+        return paths.figure_eight(1.0, "bernoulli")
+    if name == "square":
+        return paths.rounded_square(1.0, 0.2, transition=0.1)
+    if name == "circle":
+        return paths.circle(0.5)
+    p = Path(name)
+    if p.suffix.lower() != ".csv" and not p.is_file():
+        raise ConfigError(f"setpoint.path: expected one of {list(PATH_NAMES)} or a CSV file of x, y way-points, "
+                          f"got {name!r}")
+    return paths.from_waypoints_file(p)
+
+
+def path_plan(rd, index=None):
+    """The :class:`~wmr_sim.paths.PathSetpoints` of a path run (``setpoint.kind = "path"``), for the robot's
+    wheel radius and track width (``index``: a plant's, default the run's MJCF); cached."""
+    from .. import paths
+    from .keys import DURATION_MAX_S
+    if index is None:
+        from ..model import load_model
+        index = load_model(rd.get("plant.mjcf"))[1]
+    key = (rd.get("setpoint.path"), rd.get("path.v_max"), rd.get("path.a_max"), rd.get("path.a_lat"),
+           rd.t0, rd.get("path.hold"), index.wheel_radius, index.track_width)
+    if key not in _PLANS:
+        sp = paths.path_setpoints(_named_path(rd.get("setpoint.path")), index.wheel_radius, index.track_width,
+                                  v_max=rd.get("path.v_max"), a_max=rd.get("path.a_max"),
+                                  a_lat=rd.get("path.a_lat"), t0=rd.t0, hold=rd.get("path.hold"))
+        if sp.t[-1] > DURATION_MAX_S:
+            raise ConfigError(f"setpoint.path: the plan lasts {sp.t[-1]:.0f} s; expected at most "
+                              f"{DURATION_MAX_S:g} s (a shorter path or a higher path.v_max)")
+        _PLANS[key] = sp
+        while len(_PLANS) > 16:
+            _PLANS.pop(next(iter(_PLANS)))
+    return _PLANS[key]
+
+
 def reference(rd) -> np.ndarray:
     """The (N, 2) wheel set points of a run definition."""
     from .. import setpoints
     kind = rd.get("setpoint.kind")
+    if kind == "path":
+        return path_plan(rd).wheels
     t0, dur = rd.get("setpoint.t0"), rd.get("setpoint.duration")
     if kind == "step":
         r = setpoints.step(rd.get("setpoint.amplitude"), t0, dur)
@@ -189,6 +241,25 @@ def reference(rd) -> np.ndarray:
         r = setpoints.trapezoid(rd.get("setpoint.amplitude"), rd.get("setpoint.v_max"),
                                 rd.get("setpoint.a_max"), t0, dur)
     return np.column_stack([r, rd.get("setpoint.right_scale") * r])
+
+
+def pose_feedback(rd, plan, plant):
+    """The outer pose loop of a path run (``pose.feedback``), or None for the plan's open loop."""
+    mode = rd.get("pose.feedback")
+    if mode == "none":
+        return None
+    from ..pose import PoseFeedback
+    ix = plant.index
+    return PoseFeedback(plan, mode, ix.wheel_radius, ix.track_width, ix.odometer_track * rd.get("odometry.track_scale"),
+                        rd.get("odometry.distance_scale"),
+                        {"k_x": rd.get("pose.k_x"), "k_y": rd.get("pose.k_y"), "k_psi": rd.get("pose.k_psi")})
+
+
+def odometry_estimate(rd, tr, index) -> np.ndarray:
+    """(N, 3) the pose estimated from the odometer counts (:mod:`wmr_sim.odometry`), relative to the start."""
+    from ..odometry import dead_reckoning
+    s = index.wheel_radius * rd.get("odometry.distance_scale") * (tr.y - tr.y[0])
+    return dead_reckoning(s[:, 0], s[:, 1], index.odometer_track * rd.get("odometry.track_scale"))
 
 
 def friction_ff(rd, plant) -> float:
@@ -231,11 +302,13 @@ def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies:
     from ..loop import run_closed_loop
     plant = build_plant(rd) if plant is None else plant
     ctrls = build_controllers(rd) if controllers is None else controllers
-    ref = rd.reference() if reference is None else reference
+    plan = path_plan(rd, plant.index) if rd.get("setpoint.kind") == "path" else None
+    hook = pose_feedback(rd, plan, plant) if plan is not None else None
+    ref = (plan.wheels if plan is not None else rd.reference()) if reference is None else reference
     try:
         tr = run_closed_loop(plant, ctrls, ref, friction_ff=friction_ff(rd, plant), record_bodies=record_bodies,
                              disturbance=disturbance, delay=loop_delay(rd), cpu_scale=rd.get("loop.cpu_scale"),
-                             power=power_stage(rd))
+                             power=power_stage(rd), reference_hook=hook)
     except InputError as exc:
         raise InputError(f"controller {rd.controller!r}: {exc}") from None
     except (WmrSimError, ControllerError):
@@ -247,6 +320,9 @@ def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies:
         raise ControllerError(f"controller {rd.controller!r}: {type(exc).__name__} during the run: "
                               f"{' '.join(str(exc).split())}") from None
     tr.meta["count_rad"] = float(plant.count_rad)
+    tr.plan = plan
+    if plant.name == "mujoco":
+        tr.pose_est = hook.estimate if hook is not None else odometry_estimate(rd, tr, plant.index)
     dm = design_model(rd)
     if dm is not None:
         tr.meta["design"] = dm[1]
@@ -302,6 +378,32 @@ def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
     out["final_x_m"], out["final_y_m"], out["final_yaw_rad"] = (float(v) for v in tr.pose[-1])
     out["delay_max_s"] = float(np.max(tr.delay_s)) if tr.delay_s is not None else 0.0
     out["deadline_overruns"] = int(tr.meta.get("deadline_overruns", 0))
+    out.update(pose_metrics(tr))
+    return out
+
+
+def pose_metrics(tr) -> dict:
+    """Odometry drift (estimate against the true pose at the end) and, for a path, the tracking of the true pose."""
+    nan = math.nan
+    out = dict.fromkeys(("odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
+                         "final_position_error_m", "final_heading_error_deg"), nan)
+    if tr.pose_est is None:
+        return out
+    p = tr.pose - tr.pose[0]                          # relative to where the robot settled
+    psi = np.unwrap(tr.pose[:, 2]) - tr.pose[0, 2]
+    e = tr.pose_est[-1]
+    out["odometry_drift_m"] = float(math.hypot(e[0] - p[-1, 0], e[1] - p[-1, 1]))
+    out["odometry_heading_drift_deg"] = float(math.degrees(e[2] - psi[-1]))
+    plan = getattr(tr, "plan", None)
+    if plan is not None:
+        from ..paths import cross_track_error
+        cte = cross_track_error(plan.path, p[:, :2], s_hint=plan.s)
+        fin = plan.pose[-1]
+        out["cross_track_rms_m"] = float(np.sqrt(np.mean(cte * cte)))
+        out["cross_track_max_m"] = float(np.max(np.abs(cte)))
+        out["final_position_error_m"] = float(math.hypot(p[-1, 0] - fin[0], p[-1, 1] - fin[1]))
+        d = psi[-1] - fin[2]
+        out["final_heading_error_deg"] = float(math.degrees(math.atan2(math.sin(d), math.cos(d))))
     return out
 
 

@@ -1,0 +1,119 @@
+"""Paths as set points, odometry, and the outer pose loop (issue 12).
+
+References outside the code under test: circle geometry by hand (a wheel pair on radii R -+ b/2 turns
+by phi: x = R sin phi, y = R (1 - cos phi)), Kanayama's law evaluated by hand for one error, and the
+rim-acceleration bound of the speed profile measured on the sampled set points.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wmr_sim.run import RunDef, simulate, trace_metrics
+
+
+def test_dead_reckoning_on_a_hand_circle():
+    from wmr_sim.odometry import OdometryEstimator, dead_reckoning
+    R, b = 0.5, 0.22
+    phi = np.linspace(0.0, 2 * math.pi, 2001)
+    sl, sr = (R - b / 2) * phi, (R + b / 2) * phi
+    est = dead_reckoning(sl, sr, b)
+    np.testing.assert_allclose(est[:, 0], R * np.sin(phi), atol=1e-12)
+    np.testing.assert_allclose(est[:, 1], R * (1 - np.cos(phi)), atol=1e-12)
+    np.testing.assert_allclose(est[:, 2], phi, atol=1e-12)
+    online = OdometryEstimator(b)
+    step = np.array([online.update(a, c) for a, c in zip(sl, sr)])
+    np.testing.assert_allclose(step, est, atol=1e-12)
+
+
+def _path(controller="gpc", path="circle", feedback="none", **keys):
+    rd = RunDef.from_keys({"controller": controller, "setpoint.kind": "path", "setpoint.path": path,
+                           "setpoint.t0": 0.5, "pose.feedback": feedback, **keys})
+    tr = simulate(rd)
+    return tr, trace_metrics(tr, rd)
+
+
+def test_odometry_matches_the_true_pose_when_the_odometers_do_not_scrub():
+    """Odometers on the axle line (model.odometer_x = 0): a lap of the 0.5 m circle without slip, the estimate
+    within 1 mm and 0.1 degree of the truth. The shipped robot's odometers sit 70 mm behind the axle (an
+    estimate of the model README): turning drags them sideways, and the estimate drifts by ~20 mm a lap."""
+    _, m = _path(**{"model.odometer_x": 0.0})
+    assert m["odometry_drift_m"] < 1e-3 and abs(m["odometry_heading_drift_deg"]) < 0.1, m
+    _, m = _path()
+    assert m["odometry_drift_m"] > 5e-3                 # the scrub of the shipped geometry, made visible
+
+
+#: Cross-track RMS [m] of the open-loop path tracking before this work (issue 12, from the report of the
+#: previous version: figure-eight / rounded square), the reference of its acceptance.
+OPEN_LOOP_BEFORE = {"pid": (0.0126, 0.0046), "gpc": (0.0153, 0.0051), "lqmpc": (0.0193, 0.0351)}
+
+
+@pytest.mark.parametrize("law", ["pid", "gpc", "lqmpc"])
+def test_odometry_feedback_halves_the_cross_track_error(law):
+    """On the robot whose odometers do not scrub, Kanayama's law on the odometry estimate keeps the cross-track
+    RMS (true pose) under half of the open-loop figures before this work on the figure-eight and the rounded
+    square, and below this robot's own open loop; final position error under 10 mm on the square."""
+    keys = {"model.odometer_x": 0.0}
+    for i, path in enumerate(("eight", "square")):
+        _, open_ = _path(law, path, "none", **keys)
+        _, fb = _path(law, path, "odometry", **keys)
+        assert fb["cross_track_rms_m"] <= 0.5 * OPEN_LOOP_BEFORE[law][i], (law, path, fb["cross_track_rms_m"])
+        assert fb["cross_track_rms_m"] < open_["cross_track_rms_m"], (law, path)
+        if path == "square":
+            assert fb["final_position_error_m"] < 0.010
+
+
+def test_kanayama_offsets_by_hand():
+    """One sample of the law: robot 1 cm to the right of the reference on a straight line at 0.2 m/s."""
+    from types import SimpleNamespace
+
+    from wmr_sim.pose import PoseFeedback
+    plan = SimpleNamespace(t=np.zeros(3), pose=np.array([[0.0, 0.0, 0.0]] * 3), v=np.full(3, 0.2),
+                           omega=np.zeros(3))
+    pf = PoseFeedback(plan, "truth", wheel_radius=0.05, track_width=0.22, odometer_track=0.22)
+    out = SimpleNamespace(pose=np.array([[0.0, 0.0, 0.0], [0.0, -0.01, 0.0]]), y=np.zeros((2, 2)))
+    assert pf(0, out) == (0.0, 0.0)
+    dl, dr = pf(1, out)
+    assert (dl, dr) == (0.0, 0.0)                       # sample 0 had no error: nothing accumulated yet
+    # e_y = +0.01 m: omega = v_r k_y e_y = 0.2 * 64 * 0.01 = 0.128 rad/s -> rim speeds -+ 0.128 * 0.11
+    assert pf.dl == pytest.approx(-0.01 / 0.05 * 0.128 * 0.11) and pf.dr == pytest.approx(-pf.dl)
+
+
+def test_speed_profile_bounds_the_rim_acceleration_with_curvature_change():
+    from wmr_sim import paths
+    from wmr_sim.model import load_model
+    ix = load_model()[1]
+    for p in (paths.figure_eight(1.0, "bernoulli"), paths.rounded_square(1.0, 0.2, transition=0.1),
+              paths.circle(0.5)):
+        sp = paths.path_setpoints(p, ix.wheel_radius, ix.track_width, v_max=0.3, a_max=0.6, a_lat=0.6)
+        assert sp.max_rim_accel <= 0.6 * 1.01, (p.name, sp.max_rim_accel)     # was 0.70 and 0.93
+        assert sp.max_rim_speed <= 0.3 * (1 + 1e-5)            # grid interpolation: micrometres a second
+
+
+def test_a_csv_of_way_points_is_a_path(tmp_path, capsys):
+    from experiments.cli import main
+    phi = np.linspace(0, math.pi, 40)
+    f = tmp_path / "arc.csv"
+    f.write_text("x,y\n" + "\n".join(f"{0.5 * math.sin(a):.6f},{0.5 * (1 - math.cos(a)):.6f}" for a in phi))
+    assert main(["run", "--set", "setpoint.kind=path", "--set", f"setpoint.path={f}", "--set",
+                 "pose.feedback=truth", "--json"]) == 0
+    import json
+    m = json.loads(capsys.readouterr().out)["metrics"]
+    assert m["cross_track_rms_m"] < 0.005 and m["final_position_error_m"] < 0.01
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n0,0\n1,oops\n")
+    assert main(["run", "--set", "setpoint.kind=path", "--set", f"setpoint.path={bad}"]) == 2
+    assert "line 3" in capsys.readouterr().err
+    assert main(["run", "--plant", "linear", "--set", "setpoint.kind=path"]) == 2
+    assert "MuJoCo" in capsys.readouterr().err
+
+
+def test_path_runs_in_a_sweep_and_a_check(tmp_path):
+    from wmr_sim.checks import parse_checks, run_checks
+    cs = parse_checks({"check": {"eight_truth": {"controller": "gpc", "setpoint": {"kind": "path", "path": "eight"},
+                                                 "pose": {"feedback": "truth"},
+                                                 "expect": {"cross_track_rms_m": {"max": 0.005}}}}})
+    (r,) = run_checks(cs, executor="inline")
+    assert r.passed, r.failures

@@ -1,0 +1,81 @@
+"""Odometry: the robot's pose estimated from its two odometer counts, as the real robot must.
+
+Differential-drive dead reckoning with exact arc integration per sample. The
+spring-loaded odometer wheels roll along the frame's x axis at lateral offsets
++-b_o/2 (b_o: their track, from the MJCF body positions), so between two samples
+the ground distances they measure, ds_l and ds_r, give
+
+.. math::  \\Delta s = (\\Delta s_r + \\Delta s_l) / 2, \\qquad
+           \\Delta\\psi = (\\Delta s_r - \\Delta s_l) / b_o
+
+and, on the circular arc of constant curvature between the samples (exact for
+a constant turn rate over the interval),
+
+.. math::  x_{k+1} = x_k + \\Delta s \\, \\mathrm{sinc}(\\Delta\\psi/2) \\cos(\\psi_k + \\Delta\\psi/2),
+           \\quad y_{k+1} = y_k + \\Delta s \\, \\mathrm{sinc}(\\Delta\\psi/2) \\sin(\\psi_k + \\Delta\\psi/2)
+
+(sinc(a) = sin(a)/a). A point's rolling speed along x is v - omega y_p whatever
+its position along x, so the odometers' longitudinal offset from the axle does
+not enter. The distances come from the counts: ds = dcounts x 0.082 mm (the
+plant's ``y`` is the wheel-angle estimate counts x count_rad, so ds = dy x
+r_wheel). A miscalibrated estimator (``odometry.track_scale``,
+``odometry.distance_scale``) shows how odometry errors grow.
+
+References
+----------
+Siegwart, Nourbakhsh, Scaramuzza, *Introduction to Autonomous Mobile Robots*,
+2nd ed., 2011, section 5.2.4 (odometric position estimation); Borenstein & Feng,
+"Measurement and correction of systematic odometry errors in mobile robots",
+IEEE Trans. Robot. Autom. 12(6), 1996 (track width and wheel-size errors).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["dead_reckoning", "OdometryEstimator"]
+
+
+def _sinc(a):
+    return np.where(np.abs(a) < 1e-9, 1.0 - a * a / 6.0, np.sin(a) / np.where(np.abs(a) < 1e-9, 1.0, a))
+
+
+def dead_reckoning(s_left, s_right, track: float, pose0=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """(N, 3) estimated pose x [m], y [m], heading [rad] from the cumulative odometer distances [m]."""
+    sl = np.asarray(s_left, dtype=float)
+    sr = np.asarray(s_right, dtype=float)
+    dl, dr = np.diff(sl, prepend=sl[:1]), np.diff(sr, prepend=sr[:1])
+    ds = 0.5 * (dl + dr)
+    dpsi = (dr - dl) / track
+    psi = pose0[2] + np.cumsum(dpsi)
+    psi_prev = psi - dpsi
+    chord = ds * _sinc(0.5 * dpsi)
+    x = pose0[0] + np.cumsum(chord * np.cos(psi_prev + 0.5 * dpsi))
+    y = pose0[1] + np.cumsum(chord * np.sin(psi_prev + 0.5 * dpsi))
+    return np.column_stack([x, y, psi])
+
+
+class OdometryEstimator:
+    """The same dead reckoning sample by sample (for pose feedback inside the loop)."""
+
+    def __init__(self, track: float, pose0=(0.0, 0.0, 0.0)):
+        self.track = float(track)
+        self.reset(pose0)
+
+    def reset(self, pose0=(0.0, 0.0, 0.0), s0=(0.0, 0.0)) -> None:
+        self.x, self.y, self.psi = (float(v) for v in pose0)
+        self._sl, self._sr = (float(v) for v in s0)
+
+    def update(self, s_left: float, s_right: float) -> tuple[float, float, float]:
+        dl, dr = s_left - self._sl, s_right - self._sr
+        self._sl, self._sr = s_left, s_right
+        ds = 0.5 * (dl + dr)
+        dpsi = (dr - dl) / self.track
+        h = 0.5 * dpsi
+        c = ds * (math.sin(h) / h if abs(h) > 1e-9 else 1.0 - h * h / 6.0)
+        a = self.psi + h
+        self.x += c * math.cos(a)
+        self.y += c * math.sin(a)
+        self.psi += dpsi
+        return self.x, self.y, self.psi
