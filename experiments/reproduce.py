@@ -32,6 +32,7 @@ from wmr_sim.store import atomic_write_text, check_folder, jsonable
 
 from . import figures
 from .beyond import beyond_section
+from .pathfollow import pathfollow_section
 from .robustness import robustness_section
 from .manoeuvres import cornering_metrics, cornering_setpoints, track
 from .paper import CONTROLLER_LABELS, ENERGY_BENEFIT_CLAIM_PCT, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4
@@ -158,7 +159,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     results: dict = {"paper": "Huynh, Verlinden, Vande Wouwer (2017), J. Intell. Robot. Syst."}
     figs: list[dict] = []
     fig_funcs = list(figures.ALL)
-    n_tasks = 6 + len(fig_funcs) + len(CONTROLLERS)
+    n_tasks = 7 + len(fig_funcs) + len(CONTROLLERS)
     with progress(n_tasks, "reproduce") as bar:
         ident = identify(timestep=timestep)
         results["identification"] = ident.as_dict()
@@ -194,6 +195,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         bar.update(1)
         robust_lines, results["robustness"] = robustness_section(out)
         bar.update(1)
+        path_lines, results["path_following"] = pathfollow_section(out)
+        bar.update(1)
     pm = controllers.pid_phase_margin()
     pmc = controllers.pid_phase_margin(continuous=True)
     nc40 = controllers.build("lqmpc", {"nc": 40, "constrained": True}).params["mcas_rows"]
@@ -203,7 +206,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
 
     report, extra = _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd)
     results.update(extra)
-    report += beyond_lines + robust_lines
+    report += beyond_lines + robust_lines + path_lines
     atomic_write_text(out / "results.json", json.dumps(jsonable(results), indent=1, sort_keys=True))
     atomic_write_text(out / "report.md", "\n".join(report) + "\n")
     n_fig = len(list(figdir.glob("*.png")))

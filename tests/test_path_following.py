@@ -117,3 +117,20 @@ def test_path_runs_in_a_sweep_and_a_check(tmp_path):
                                                  "expect": {"cross_track_rms_m": {"max": 0.005}}}}})
     (r,) = run_checks(cs, executor="inline")
     assert r.passed, r.failures
+
+
+def test_path_following_section(tmp_path):
+    """The report section: its table holds every law, path, mode and robot; its numbers are the runs'."""
+    from experiments.pathfollow import LAWS, pathfollow_section
+    lines, res = pathfollow_section(tmp_path)
+    t = res["table"]
+    assert set(t) == {"model", "axle odometers"}
+    for robot in t.values():
+        for path in ("eight", "square"):
+            assert set(robot[path]) == set(LAWS)
+            for law in LAWS:
+                assert set(robot[path][law]) == {"none", "odometry", "truth"}
+    _, m = _path("gpc", "eight", "truth")
+    assert t["model"]["eight"]["gpc"]["truth"]["cross_track_rms_m"] == m["cross_track_rms_m"]
+    assert (tmp_path / "figures" / "pathfollow_xy.png").stat().st_size > 10_000
+    assert "## Path following with pose feedback" in "\n".join(lines)

@@ -19,7 +19,7 @@ def out(tmp_path_factory):
 def test_every_output_is_written(out):
     assert (out / "report.md").is_file() and (out / "results.json").is_file()
     pngs = sorted((out / "figures").glob("*.png"))
-    assert len(pngs) == 17 + 4 + 2                              # the paper's figures + beyond the paper + robustness
+    assert len(pngs) == 17 + 4 + 2 + 1                          # the paper's figures + beyond + robustness + paths
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rrds = sorted(p.name for p in (out / "recordings").glob("*.rrd"))
@@ -31,7 +31,7 @@ def test_every_output_is_written(out):
 def test_report_references_existing_figures_and_no_missing_numbers(out):
     report = (out / "report.md").read_text()
     refs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report)
-    assert len(refs) == 17 + 4 + 2
+    assert len(refs) == 17 + 4 + 2 + 1
     for r in refs:
         assert (out / r).is_file(), r
     assert "nan" not in report.lower().replace("nano", "")

@@ -1,0 +1,134 @@
+"""Path following with pose feedback: open loop against odometry and true-pose feedback, odometry drift, slip.
+
+Runs (MuJoCo robot, run keys of docs/sweeps.md): the paper's three laws on the
+figure-eight and the rounded square (``setpoint.kind = "path"``), with
+``pose.feedback`` = none (the wheel set points of the plan: open loop in the
+pose), odometry (Kanayama's law on the odometry estimate, :mod:`wmr_sim.pose`)
+and truth (the same law on the true pose), on the model's robot (odometers 70 mm
+behind the axle, an estimate of the model README) and on the same robot with its
+odometers on the axle line (``model.odometer_x = 0``), where turning does not
+drag them sideways. A slip scenario (tyre friction 0.15, hard acceleration)
+splits the final error into odometry drift and tracking error.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from wmr_sim.run import RunDef, simulate, trace_metrics  # noqa: E402
+from wmr_sim.store import jsonable  # noqa: E402
+from wmr_sim.sweep import expand, parse_spec  # noqa: E402
+from wmr_sim.sweep.runner import run_rows  # noqa: E402
+
+from .figures import _save, _style  # noqa: E402
+from .paper import CONTROLLER_LABELS  # noqa: E402
+
+__all__ = ["spec", "SLIP", "pathfollow_section"]
+
+LAWS = ("pid", "gpc", "lqmpc")
+ROBOTS = {"model": {}, "axle odometers": {"odometer_x": 0.0}}
+#: The slip scenario: slippery tyres and a hard acceleration along the figure-eight.
+SLIP = {"model.tyre_friction": 0.15, "path.a_max": 3.0, "path.v_max": 0.5}
+
+
+def spec() -> dict:
+    """The study as a sweep spec (the dict of its TOML)."""
+    return {"sweep": {"name": "pathfollow", "traces": False},
+            "base": {"setpoint": {"kind": "path", "t0": 0.5}},
+            "grid": {"controller": list(LAWS), "setpoint": {"path": ["eight", "square"]},
+                     "pose": {"feedback": ["none", "odometry", "truth"]}, "model": {"odometer_x": [-0.07, 0.0]}}}
+
+
+def _xy_figure(figdir: Path, traces: dict, slip) -> str:
+    fname = "pathfollow_xy.png"
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    for ax, (title, tr) in zip(axes, list(traces.items()) + [("slip: tyre friction 0.15, 3 m/s² (open loop)", slip)]):
+        plan = tr.plan
+        ax.plot(plan.path.x, plan.path.y, "k--", lw=1, label="path")
+        p = tr.pose - tr.pose[0]
+        ax.plot(p[:, 0], p[:, 1], lw=1.5, label="true pose")
+        ax.plot(tr.pose_est[:, 0], tr.pose_est[:, 1], lw=1.0, label="odometry estimate")
+        ax.set_aspect("equal")
+        ax.set_title(title, fontsize=9)
+        _style(ax, "x [m]", "y [m]")
+    _save(fig, figdir, fname, "Path following, GPC on the figure-eight: truth, odometry, path")
+    return fname
+
+
+def pathfollow_section(out_dir: Path, executor: str = "local"):
+    """Run the study, draw its figure, return (markdown lines, results)."""
+    figdir = Path(out_dir) / "figures"
+    figdir.mkdir(parents=True, exist_ok=True)
+    rows = list(run_rows(expand(parse_spec(spec(), source="pathfollow")), executor=executor, workers=2).values())
+    table = {}
+    for r in rows:
+        robot = "model" if r["model.odometer_x"] == -0.07 else "axle odometers"
+        table.setdefault(robot, {}).setdefault(r["setpoint.path"], {}).setdefault(r["controller"], {})[
+            r["pose.feedback"]] = {k: r[k] for k in ("cross_track_rms_m", "final_position_error_m",
+                                                      "odometry_drift_m", "odometry_heading_drift_deg")}
+    base = {"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "eight", "setpoint.t0": 0.5,
+            "pose.feedback": "odometry"}
+    traces = {f"odometry feedback, {name}": simulate(RunDef.from_keys({**base, **{f"model.{k}": v
+                                                                                  for k, v in edits.items()}}))
+              for name, edits in ROBOTS.items()}
+    slips = {}
+    for name, edits in ROBOTS.items():
+        rd = RunDef.from_keys({**base, "pose.feedback": "none", **SLIP, **{f"model.{k}": v for k, v in edits.items()}})
+        tr = simulate(rd)
+        m = trace_metrics(tr, rd)
+        slips[name] = (tr, {"final_position_error_m": m["final_position_error_m"],
+                            "estimate_to_plan_m": float(math.hypot(*(tr.pose_est[-1, :2] - tr.plan.pose[-1, :2]))),
+                            "odometry_drift_m": m["odometry_drift_m"],
+                            "peak_wheel_slip_rad": max(m["peak_slip_rad_left"], m["peak_slip_rad_right"])})
+    slip = slips["model"][0]
+    f = _xy_figure(figdir, traces, slip)
+    L = ["## Path following with pose feedback", "",
+         "The paper's laws track wheel-angle set points; here an outer loop closes around the robot's pose: "
+         "Kanayama's tracking law (ICRA 1990) on the odometry estimate (dead reckoning from the two odometer "
+         "counts, what the robot knows) or on the true pose, shaping the wheel set points at 100 Hz. The speed "
+         "profile bounds the rim speed (0.3 m/s) and acceleration (0.6 m/s², now including the part from "
+         "curvature change). Cross-track RMS and final position error of the true pose [mm]; odometry drift = "
+         "estimate against truth at the end [mm].", ""]
+    for robot, by_path in table.items():
+        L += [f"**{'The model robot (odometers 70 mm behind the axle)' if robot == 'model' else 'Odometers on the axle line (model.odometer_x = 0)'}**", "",
+              "| path | law | open loop: cross-track / final | odometry feedback | true-pose feedback | odometry drift (open loop) |",
+              "|---|---|---|---|---|---|"]
+        for path, by_law in by_path.items():
+            for law in LAWS:
+                c = by_law[law]
+                cell = {m: f"{1e3 * c[m]['cross_track_rms_m']:.1f} / {1e3 * c[m]['final_position_error_m']:.1f}"
+                        for m in ("none", "odometry", "truth")}
+                L.append(f"| {path} | {CONTROLLER_LABELS[law]} | {cell['none']} | {cell['odometry']} | "
+                         f"{cell['truth']} | {1e3 * c['none']['odometry_drift_m']:.1f} |")
+        L.append("")
+    mdl, axl = table["model"], table["axle odometers"]
+    L += [f"![path following](figures/{f})", "",
+          "On the model robot the odometry drifts by about "
+          f"{1e3 * np.median([mdl[p][law]['none']['odometry_drift_m'] for p in mdl for law in LAWS]):.0f} mm over a "
+          "path: its odometer wheels sit 70 mm behind the axle (the model README's estimate), so every turn drags "
+          "them sideways and they over-count; feedback on that estimate follows the estimate, not the path, and "
+          "only true-pose feedback brings the error down to a few millimetres. With the odometers on the axle "
+          "line the estimate stays within "
+          f"{1e3 * max(axl[p][law]['none']['odometry_drift_m'] for p in axl for law in LAWS):.1f} mm of the truth "
+          "and odometry feedback does as well as true-pose feedback: where the real robot's odometers sit decides "
+          "whether its odometry can be trusted in turns.", "",
+          "Slip (tyre friction 0.15, rim acceleration up to 3 m/s², rim speed 0.5 m/s, GPC, open loop), the "
+          "final error split into what the robot can see (its odometry estimate against the plan) and what it "
+          "cannot (the estimate against the truth):", "",
+          "| robot | final error [mm] | estimate vs plan [mm] | odometry drift [mm] | peak wheel slip [rad] |",
+          "|---|---|---|---|---|"]
+    for name, (_, v) in slips.items():
+        L.append(f"| {name} | {1e3 * v['final_position_error_m']:.1f} | {1e3 * v['estimate_to_plan_m']:.1f} | "
+                 f"{1e3 * v['odometry_drift_m']:.1f} | {v['peak_wheel_slip_rad']:.2f} |")
+    L += ["", "The driven wheels slip against the floor (true wheel angle against the odometer's estimate of it) "
+          "while the unpowered odometers keep measuring the frame: with the odometers on the axle line the drift "
+          "stays small and the final error is the wheel laws' tracking error, visible to the robot; with the "
+          "model's odometers the drift from their sideways drag adds an error the robot cannot see.", ""]
+    return L, jsonable({"table": table, "slip": {k: v for k, (_, v) in slips.items()}, "figure": f"figures/{f}"})
