@@ -193,7 +193,7 @@ class Browser:
 
 @pytest.fixture(scope="module")
 def _chromium(tmp_path_factory):
-    """One browser for the module (its second page loads faster: shaders cached), closed by PID."""
+    """One browser for the module (started once), closed and checked by PID."""
     b = Browser(tmp_path_factory.mktemp("chromium-profile"))
     try:
         yield b
@@ -243,7 +243,7 @@ def _open_and_wait_for_recording(browser: Browser, address: str, rrd: Path) -> t
         time.sleep(0.5)
     assert got is not None, (f"the recording {rrd_url} was not fetched within {LOAD_TIMEOUT_S:.0f} s; "
                              f"requests: {sorted(set(browser.requests.values()))[:20]}, failed: {browser.failed}")
-    time.sleep(2.5)                                 # the page looks for a panic once a second
+    time.sleep(1.5)                                 # the page looks for a panic once a second
     browser.poll_logs()
     return got
 
