@@ -325,3 +325,22 @@ def test_replay_web_options_fail_with_one_line(tmp_path, capsys, mujoco_run):
         assert main(["replay", "--web", "--port", str(taken), "--web-viewer-port", "0", str(rrd)]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and f"127.0.0.1:{taken}" in err and "--port" in err
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="needs Linux /proc/net")
+def test_replay_web_open_hands_the_printed_address_to_the_browser(tmp_path, mujoco_run, monkeypatch):
+    plant, tr = mujoco_run
+    rrd = record_trace(tmp_path / "open.rrd", tr, plant, name="open")
+    opened = tmp_path / "opened.txt"
+    fake = tmp_path / "browser.py"                  # $BROWSER: what webbrowser.open runs, %s the address
+    fake.write_text(f"import sys; open({str(opened)!r}, 'w').write(sys.argv[1])\n")
+    monkeypatch.setenv("BROWSER", f"{sys.executable} {fake} %s")
+    proc = start_replay_web(rrd, 0, 0, "--open")
+    try:
+        address = printed_address(proc)
+        t = time.monotonic()
+        while time.monotonic() - t < 20 and not (opened.exists() and opened.read_text()):
+            time.sleep(0.1)
+        assert opened.read_text() == address
+    finally:
+        stop_replay(proc)

@@ -20,9 +20,13 @@ Everything time-varying is sent in bulk with ``send_columns``: logging
 costs a few milliseconds per run, not a call per sample. The file is written
 to a temporary name and moved into place (no half-written recording).
 
+``replay`` opens a recording in the native viewer, or (``web``) serves it and
+the layout over HTTP on 127.0.0.1 to rerun's web viewer, which the rerun binary
+hosts without its gRPC proxy (docs/replay.md: the address, SSH tunnels, idle CPU).
+
 References
 ----------
-rerun-sdk 0.41 (``RecordingStream.send_columns``, ``Transform3D.columns``,
+rerun-sdk 0.46.1 (``RecordingStream.send_columns``, ``Transform3D.columns``,
 ``Scalars.columns``); notes in ``API-NOTES.md`` section 2.
 """
 from __future__ import annotations
