@@ -37,6 +37,15 @@ class ConstantVoltage:
         return self.u
 
 
+def featherweight_wheels(spec):
+    """MjSpec edit: wheels of 1e-6 kg with no armature, so a driven wheel's dynamics blow up (divergence tests)."""
+    for n in ("left_wheel", "right_wheel"):
+        spec.joint(n).armature = 0.0
+        b = spec.body(n)
+        b.mass = 1e-6
+        b.inertia = [1e-12, 1e-12, 1e-12]
+
+
 def float_leaves(x, path="", kinds=(float,)):
     """(path, value) of every leaf of a nested dict/list of type ``kinds`` (all leaves with ``kinds=None``)."""
     if isinstance(x, dict):

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import ConstantVoltage, PropController
+from conftest import ConstantVoltage, PropController, featherweight_wheels
 from wmr_sim import actuation
 from wmr_sim.errors import ConfigError
 from wmr_sim.loop import run_closed_loop
@@ -77,14 +77,6 @@ class _FailsAtSample(ConstantVoltage):
         return self.u
 
 
-def _featherweight_wheels(spec):
-    for n in ("left_wheel", "right_wheel"):
-        spec.joint(n).armature = 0.0
-        b = spec.body(n)
-        b.mass = 1e-6
-        b.inertia = [1e-12, 1e-12, 1e-12]
-
-
 @pytest.mark.parametrize("how", ["controller raises", "simulation diverges"])
 def test_control_callback_and_warning_handler_are_restored_after_an_exception_in_a_run(how):
     """Both are process-global MuJoCo slots: a run that ends in an exception must hand back the ones it found."""
@@ -105,7 +97,7 @@ def test_control_callback_and_warning_handler_are_restored_after_an_exception_in
             plant = MujocoPlant(settle=0.0)
             ctrl, err, ref, kw = [_FailsAtSample(20), _FailsAtSample(20)], RuntimeError, np.zeros(50), {}
         else:   # MuJoCo raises a BADQACC warning inside mj_step, the plant turns it into SimulationDiverged
-            plant = MujocoPlant(timestep=0.05, edit=_featherweight_wheels, settle=0.0)
+            plant = MujocoPlant(timestep=0.05, edit=featherweight_wheels, settle=0.0)
 
             class BangBang(ConstantVoltage):
                 def step(self, y, r):

@@ -50,41 +50,43 @@ def _assert_clean_exit(argv, rc, out, err, wall, folder: Path, allowed=(0, 2)):
 
 
 # -- regression cases (issue 10, and what the fuzzer found) -------------------------------------------
+#: Each case: a command line (shell words; ROOT/ is the project folder, SPEC:* a file made by the test) and
+#: a word its one-line error must contain.
 REGRESSIONS = [
-    (["identify", "--hold", "-1"], "hold"),
-    (["identify", "--hold", "nan"], "hold"),
-    (["identify", "--hold", "0.001"], "hold"),
-    (["identify", "--timestep", "0"], "timestep"),
-    (["run", "--duration", "1e9"], "duration"),
-    (["run", "--param", "ny=100000"], "ny"),
-    (["run", "--controller", "lqmpc", "--param", "nc=100000"], "nc"),
-    (["run", "--controller", "lqmpc", "--param", "na=10000000"], "na"),
-    (["run", "--controller", "lqmpc-mimo", "--param", "nc=1000"], "nc"),
-    (["run", "--amplitude", "1e308"], "amplitude"),
-    (["run", "--slope", "inf", "--setpoint", "ramp"], "slope"),
-    (["run", "--set", "plant.timestep=1e-9"], "timestep"),
-    (["run", "--set", "plant.timestep=1e-5", "--duration", "3000"], "physics steps"),
-    (["run", "--set", "odometer.counts_per_rev=0"], "counts_per_rev"),
-    (["run", "--set", "motor.R=0"], "motor.R"),
-    (["run", "--set", "model.mass_scale=-1"], "mass_scale"),
-    (["run", "--set", "seed=-1"], "seed"),
-    (["run", "--plant", "linear", "--csv", "/proc/nowhere/x.csv"], "x.csv"),
-    (["run", "--plant", "linear", "--rrd", "/proc/nowhere/x.rrd"], "x.rrd"),
-    (["reproduce", "--out", "/proc/nowhere"], "/proc/nowhere"),
-    (["sweep", "SPEC:huge", "--dry-run"], "200000"),
-    (["sweep", "SPEC:huge"], "200000"),
-    (["sweep", str(ROOT / "experiments/sweeps/smoke.toml"), "--workers", "100000"], "workers"),
-    (["sweep", str(ROOT / "experiments/sweeps/smoke.toml"), "--out", "/proc/nowhere"], "/proc/nowhere"),
-    (["check", str(ROOT / "experiments/checks/paper.toml"), "--junit", "/proc/nowhere/j.xml"], "j.xml"),
-    (["check", str(ROOT / "experiments/checks/paper.toml"), "--markdown", "/proc/nowhere/m.md"], "m.md"),
-    (["check", "SPEC:binary"], "TOML"),
-    (["check", str(ROOT / "experiments/checks/paper.toml"), "--baseline", "SPEC:binary"], "baseline"),
-    (["replay", "SPEC:binary"], "rerun recording"),
-    (["run", "--controller", "builtins:dict"], "preview"),
-    (["run", "--controller", "builtins:print"], "builtins:print"),
-    (["run", "--controller", "os:sep"], "class"),
-    (["run", "--plant", "linear", "--controller", "fuzz_laws:BigPreview"], "preview"),
-    (["run", "--plant", "linear", "--controller", "fuzz_laws:Raises"], "ZeroDivisionError"),
+    ('identify --hold -1', 'hold'),
+    ('identify --hold nan', 'hold'),
+    ('identify --hold 0.001', 'hold'),
+    ('identify --timestep 0', 'timestep'),
+    ('run --duration 1e9', 'duration'),
+    ('run --param ny=100000', 'ny'),
+    ('run --controller lqmpc --param nc=100000', 'nc'),
+    ('run --controller lqmpc --param na=10000000', 'na'),
+    ('run --controller lqmpc-mimo --param nc=1000', 'nc'),
+    ('run --amplitude 1e308', 'amplitude'),
+    ('run --slope inf --setpoint ramp', 'slope'),
+    ('run --set plant.timestep=1e-9', 'timestep'),
+    ('run --set plant.timestep=1e-5 --duration 3000', 'physics steps'),
+    ('run --set odometer.counts_per_rev=0', 'counts_per_rev'),
+    ('run --set motor.R=0', 'motor.R'),
+    ('run --set model.mass_scale=-1', 'mass_scale'),
+    ('run --set seed=-1', 'seed'),
+    ('run --plant linear --csv /proc/nowhere/x.csv', 'x.csv'),
+    ('run --plant linear --rrd /proc/nowhere/x.rrd', 'x.rrd'),
+    ('reproduce --out /proc/nowhere', '/proc/nowhere'),
+    ('sweep SPEC:huge --dry-run', '200000'),
+    ('sweep SPEC:huge', '200000'),
+    ('sweep ROOT/experiments/sweeps/smoke.toml --workers 100000', 'workers'),
+    ('sweep ROOT/experiments/sweeps/smoke.toml --out /proc/nowhere', '/proc/nowhere'),
+    ('check ROOT/experiments/checks/paper.toml --junit /proc/nowhere/j.xml', 'j.xml'),
+    ('check ROOT/experiments/checks/paper.toml --markdown /proc/nowhere/m.md', 'm.md'),
+    ('check SPEC:binary', 'TOML'),
+    ('check ROOT/experiments/checks/paper.toml --baseline SPEC:binary', 'baseline'),
+    ('replay SPEC:binary', 'rerun recording'),
+    ('run --controller builtins:dict', 'preview'),
+    ('run --controller builtins:print', 'builtins:print'),
+    ('run --controller os:sep', 'class'),
+    ('run --plant linear --controller fuzz_laws:BigPreview', 'preview'),
+    ('run --plant linear --controller fuzz_laws:Raises', 'ZeroDivisionError'),
 ]
 FUZZ_LAWS = """
 class BigPreview:
@@ -98,9 +100,11 @@ class Raises(BigPreview):
 """
 
 
-def _materialise(argv, tmp_path: Path):
+def _materialise(cmd: str, tmp_path: Path):
+    import shlex
     out = []
-    for a in argv:
+    for a in shlex.split(cmd):
+        a = a.replace("ROOT/", f"{ROOT}/")
         if a == "SPEC:huge":
             p = tmp_path / "huge.toml"
             p.write_text("[random]\nsamples = 100000000\nmodel.mass_scale = { uniform = [0.8, 1.2] }\n")
@@ -113,7 +117,7 @@ def _materialise(argv, tmp_path: Path):
     return out
 
 
-@pytest.mark.parametrize("argv,word", REGRESSIONS, ids=[" ".join(a[:3]) for a, _ in REGRESSIONS])
+@pytest.mark.parametrize("argv,word", REGRESSIONS, ids=[c for c, _ in REGRESSIONS])
 def test_regression_cases_are_one_line_exit_2(tmp_path, monkeypatch, argv, word):
     (tmp_path / "fuzz_laws.py").write_text(FUZZ_LAWS)
     monkeypatch.syspath_prepend(str(tmp_path))

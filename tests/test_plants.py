@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import ConstantVoltage, PropController
+from conftest import ConstantVoltage, PropController, featherweight_wheels
 from wmr_sim.errors import ConfigError, InputError, ModelError, SimulationDiverged
 from wmr_sim.loop import control_substeps, run_closed_loop
 from wmr_sim.params import DEFAULT, OdometerParams
@@ -157,13 +157,6 @@ def test_missing_and_malformed_models(tmp_path):
 
 
 def test_divergence_raises_instead_of_silent_reset():
-    def featherweight_wheels(spec):
-        for n in ("left_wheel", "right_wheel"):
-            spec.joint(n).armature = 0.0
-            b = spec.body(n)
-            b.mass = 1e-6
-            b.inertia = [1e-12, 1e-12, 1e-12]
-
     class BangBang(ConstantVoltage):
         def step(self, y, r):
             return 12.0 if int(r[0]) % 2 else -12.0

@@ -9,6 +9,7 @@ Every child process and cluster started here is stopped here.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -21,53 +22,22 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 
 from wmr_sim.sweep import expand, load_spec, run_sweep
-from wmr_sim.sweep.runner import NONDETERMINISTIC
+from test_sweep import _comparable, _rows, _traces, _write  # noqa: F401 - the shared sweep helpers
+from wmr_sim.sweep.runner import NONDETERMINISTIC  # noqa: F401
 
-NOISY = """
-[sweep]
-name = "noisy"
-seed = 11
-batch_size = 3
-
-[base]
-setpoint = { kind = "step", t0 = 0.2, duration = 0.6 }
-odometer.noise_std_counts = 2.0
-
-[grid]
-controller = ["pid", "lqmpc"]
-seed = [1, 2]
-
-[random]
-samples = 2
-model.mass_scale = { uniform = [0.9, 1.1] }
-"""   # 2 x 2 x 2 = 8 runs, each with its own noise stream
+def _spec(name: str, seed: int, batch_size: int, base: str, samples: int, mass=(0.8, 1.2), grid: str = "") -> str:
+    """A sweep spec: [sweep] name, seed, batch size; [base] and [grid] lines; ``samples`` draws of the mass."""
+    return (f'[sweep]\nname = "{name}"\nseed = {seed}\nbatch_size = {batch_size}\n\n[base]\n{base}\n'
+            + (f"\n[grid]\n{grid}\n" if grid else "")
+            + f"\n[random]\nsamples = {samples}\nmodel.mass_scale = {{ uniform = [{mass[0]}, {mass[1]}] }}\n")
 
 
-def _write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
-    p = tmp_path / name
-    p.write_text(text)
-    return p
-
-
-def _rows(out: Path) -> list[dict]:
-    return pq.read_table(out / "runs.parquet").to_pylist()
-
-
-def _comparable(rows: list[dict]) -> dict:
-    drop = set(NONDETERMINISTIC)
-    return {r["run_id"]: {k: v for k, v in r.items() if k not in drop} for r in rows}
-
-
-def _traces(out: Path) -> dict:
-    res = {}
-    for f in sorted((out / "traces").glob("*.npz")):
-        with np.load(f, allow_pickle=False) as z:
-            res[f.stem] = {k: z[k].copy() for k in z.files if k != "step_us"}
-    return res
+#: 2 x 2 x 2 = 8 runs, each with its own noise stream.
+NOISY = _spec("noisy", 11, 3, 'setpoint = { kind = "step", t0 = 0.2, duration = 0.6 }\nodometer.noise_std_counts = 2.0',
+              2, (0.9, 1.1), 'controller = ["pid", "lqmpc"]\nseed = [1, 2]')
 
 
 def _assert_same_rows(a: dict, b: dict) -> None:
@@ -134,22 +104,9 @@ def test_noisy_sweep_is_bit_identical_across_processes_and_executors_and_seeded_
 
 
 # -- a dask worker dies mid-sweep --------------------------------------------------------------------------
-DASK_SPEC = """
-[sweep]
-name = "workerdeath"
-seed = 5
-batch_size = 2
-
-[base]
-setpoint = { kind = "step", t0 = 0.2, duration = 1.5 }
-
-[grid]
-controller = ["pid", "gpc", "lqmpc"]
-
-[random]
-samples = 12
-model.mass_scale = { uniform = [0.8, 1.2] }
-"""   # 36 runs in 18 batches of 2
+#: 36 runs in 18 batches of 2.
+DASK_SPEC = _spec("workerdeath", 5, 2, 'setpoint = { kind = "step", t0 = 0.2, duration = 1.5 }', 12,
+                  grid='controller = ["pid", "gpc", "lqmpc"]')
 
 
 @pytest.fixture()
@@ -222,20 +179,8 @@ def _default_sigint():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-LONG_BATCHES = """
-[sweep]
-name = "long"
-seed = 2
-batch_size = 40
-
-[base]
-controller = "gpc"
-setpoint = { kind = "step", t0 = 0.5, duration = 12.0 }
-
-[random]
-samples = 80
-model.mass_scale = { uniform = [0.8, 1.2] }
-"""   # 2 batches of 40 runs of 12 s: each batch takes far longer than the 'at once' bound below
+#: 2 batches of 40 runs of 12 s: each batch takes far longer than the 'at once' bound below.
+LONG_BATCHES = _spec("long", 2, 40, 'controller = "gpc"\nsetpoint = { kind = "step", t0 = 0.5, duration = 12.0 }', 80)
 
 
 def _ready_workers(pid: int) -> int:
@@ -256,11 +201,21 @@ def _ready_workers(pid: int) -> int:
     return n
 
 
-def _start_sweep(spec: Path, out: Path, cwd: Path):
-    return subprocess.Popen([sys.executable, "-m", "experiments.cli", "sweep", str(spec), "--out", str(out),
-                             "--workers", "2", "--quiet"], cwd=cwd, stdout=subprocess.PIPE,
+@contextlib.contextmanager
+def _running_sweep(tmp_path: Path, text: str):
+    """A sweep of the spec ``text`` in a child with a terminal's SIGINT disposition: (process, output folder).
+    The child is killed (its whole session) if a test leaves it running."""
+    spec, out = _write(tmp_path, text), tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "sweep", str(spec), "--out", str(out),
+                             "--workers", "2", "--quiet"], cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             preexec_fn=_default_sigint)
+    try:
+        yield proc, out
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
 
 
 def _wait_for(cond, proc, timeout: float, what: str) -> None:
@@ -273,10 +228,7 @@ def _wait_for(cond, proc, timeout: float, what: str) -> None:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads worker signal masks from /proc")
 def test_second_ctrl_c_stops_at_once_with_exit_130(tmp_path):
-    spec = _write(tmp_path, LONG_BATCHES)
-    out = tmp_path / "out"
-    proc = _start_sweep(spec, out, tmp_path)
-    try:
+    with _running_sweep(tmp_path, LONG_BATCHES) as (proc, out):
         # Both workers initialised (they ignore SIGINT from then on) and running their first batch.
         _wait_for(lambda: _ready_workers(proc.pid) >= 2, proc, 120, "the workers did not start")
         time.sleep(0.5)
@@ -287,10 +239,6 @@ def test_second_ctrl_c_stops_at_once_with_exit_130(tmp_path):
         os.killpg(proc.pid, signal.SIGINT)                 # second Ctrl-C: stop now
         _, err = proc.communicate(timeout=60)
         waited = time.monotonic() - t_second
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
     assert proc.returncode == 130, err
     assert "Traceback" not in err, err
     assert "interrupted" in err
@@ -305,28 +253,13 @@ def test_second_ctrl_c_stops_at_once_with_exit_130(tmp_path):
     assert m["sessions"][-1]["status"] == "interrupted"
 
 
-SHORT = """
-[sweep]
-name = "short"
-seed = 4
-batch_size = 4
-
-[base]
-controller = "gpc"
-setpoint = { kind = "step", t0 = 0.2, duration = 1.0 }
-
-[random]
-samples = 8
-model.mass_scale = { uniform = [0.8, 1.2] }
-"""   # 2 batches of 4: both handed to the two workers at once
+#: 2 batches of 4: both handed to the two workers at once.
+SHORT = _spec("short", 4, 4, 'controller = "gpc"\nsetpoint = { kind = "step", t0 = 0.2, duration = 1.0 }', 8)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads worker signal masks from /proc")
 def test_first_ctrl_c_while_local_workers_start_still_stores_the_running_batches(tmp_path):
-    spec = _write(tmp_path, SHORT)
-    out = tmp_path / "out"
-    proc = _start_sweep(spec, out, tmp_path)
-    try:
+    with _running_sweep(tmp_path, SHORT) as (proc, out):
         _wait_for(lambda: (out / "manifest.json").is_file(), proc, 60, "the sweep did not start")
         time.sleep(0.2)
         # The workers are spawned with SIGINT ignored (before their initializer runs): a Ctrl-C that
@@ -334,10 +267,6 @@ def test_first_ctrl_c_while_local_workers_start_still_stores_the_running_batches
         assert _ready_workers(proc.pid) >= 1
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
     assert proc.returncode == 130, err
     assert "lost a batch" not in err, err
     assert len(_rows(out)) == 8                          # both batches were running: both finish, stored
