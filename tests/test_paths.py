@@ -113,11 +113,12 @@ def test_rounded_square_transitions_keep_length_closure_and_peak_curvature(rb):
     assert np.hypot(p.x[-1] - p.x[0], p.y[-1] - p.y[0]) < 1e-9
     assert p.heading[-1] - p.heading[0] == pytest.approx(2 * math.pi, abs=1e-9)
     assert np.max(p.curvature) == pytest.approx(1 / 0.2, rel=1e-9)
-    # Without transitions the yaw rate steps at the corner (rim acceleration ~ v k b / (2 ts));
-    # the clothoid ramps bring it down by an order of magnitude.
+    # Without transitions the yaw rate steps at the corner within one grid cell: the profile slows down for it
+    # (the curvature-change term), but the step still gives the rim ~ v k b / (2 ts) in one sample
+    # (1.7 m/s^2 measured); the clothoid ramps keep it within the 0.6 m/s^2 bound.
     sharp = paths.path_setpoints(paths.rounded_square(1.0, 0.2, transition=0.0), r, b)
     soft = paths.path_setpoints(p, r, b)
-    assert soft.max_rim_accel < sharp.max_rim_accel / 5
+    assert soft.max_rim_accel <= 0.6 * 1.01 < sharp.max_rim_accel
 
 
 # ----------------------------------------------------------------------------- figure-eight
