@@ -69,8 +69,14 @@ def test_report_numbers_meet_the_timestep_goal(out):
     assert np.isfinite(res["identification"]["K"])
 
 
-def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd):
+def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd, monkeypatch):
+    """The progress output of the CLI; the slow sections are stubbed out (the fixture above ran them all)."""
+    import experiments.reproduce as rp
+    from experiments import figures
     from experiments.cli import main
+    monkeypatch.setattr(figures, "ALL", figures.ALL[:2])
+    for name in ("beyond_section", "robustness_section", "pathfollow_section"):
+        monkeypatch.setattr(rp, name, lambda *a, **k: ([], {}))
     assert main(["reproduce", "--out", str(tmp_path / "o"), "--no-rrd"]) == 0
     _, err = capfd.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]
