@@ -197,6 +197,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         bar.update(1)
         path_lines, results["path_following"] = pathfollow_section(out)
         bar.update(1)
+        if rrd:
+            results["combined_recordings"] = _combine_recordings(out, recdir)
     pm = controllers.pid_phase_margin()
     pmc = controllers.pid_phase_margin(continuous=True)
     nc40 = controllers.build("lqmpc", {"nc": 40, "constrained": True}).params["mcas_rows"]
@@ -214,6 +216,19 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     log(f"wrote {out / 'report.md'}, {out / 'results.json'}, {n_fig} figures"
         + (f", {n_rec} recordings" if rrd else "") + f" in {time.perf_counter() - t_start:.1f} s")
     return results
+
+
+def _combine_recordings(out: Path, recdir: Path) -> dict:
+    """One recording per manoeuvre with every law's run side by side (cornering, each path)."""
+    from wmr_sim.recording import merge_recordings
+    done = {}
+    for stem in ("cornering", "path_eight", "path_square"):
+        files = sorted(p for p in recdir.glob(f"{stem}_*.rrd") if not p.stem.endswith("_all"))
+        if len(files) > 1:
+            path, _ = merge_recordings(files, recdir / f"{stem}_all.rrd",
+                                       labels=[p.stem[len(stem) + 1:] for p in files])
+            done[stem] = {"file": str(path.relative_to(out)), "runs": [p.stem[len(stem) + 1:] for p in files]}
+    return done
 
 
 def _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd):
@@ -280,7 +295,9 @@ def _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd
           "phases; the tracking error is largest there.", ""]
     if rrd:
         L += ["Replay a manoeuvre in the rerun viewer: `wmr-sim replay recordings/cornering_gpc.rrd` "
-              "(or `--web` for the web viewer on 127.0.0.1).", ""]
+              "(or `--web` for the web viewer on 127.0.0.1); every law side by side in one scene: "
+              "`wmr-sim replay recordings/cornering_all.rrd` (also `path_eight_all.rrd`, `path_square_all.rrd`).",
+              ""]
     L += ["## Reproducibility", "",
           "The same configuration gives bit-identical traces (tests/test_reproduce.py runs the experiments "
           "twice and compares them); no number in this report depends on the wall clock; noise is drawn "

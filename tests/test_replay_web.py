@@ -17,7 +17,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
 import time
 from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
@@ -68,10 +67,11 @@ def _browser_available():
 
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory):
-    """One MuJoCo run (the robot drives and turns), and a combined file of it with a second run."""
+    """One MuJoCo run (the robot drives and turns), and the side-by-side recording of it with a second run
+    (``merge_recordings``, what ``wmr-sim replay A.rrd B.rrd --merge OUT.rrd`` writes)."""
     from wmr_sim.loop import run_closed_loop
     from wmr_sim.plants import MujocoPlant
-    from wmr_sim.recording import record_trace, rerun_binary
+    from wmr_sim.recording import merge_recordings, record_trace
     from wmr_sim.setpoints import step
     d = tmp_path_factory.mktemp("replay-web")
     plant = MujocoPlant()
@@ -80,10 +80,7 @@ def recordings(tmp_path_factory):
         ref = np.column_stack([step(a, 0.2, 1.5), step(b, 0.2, 1.5)])
         tr = run_closed_loop(plant, [PropController(), PropController()], ref, record_bodies=True)
         paths.append(record_trace(d / f"run{i}.rrd", tr, plant, name=f"run{i}"))
-    combined = d / "combined.rrd"
-    r = subprocess.run([rerun_binary(), "rrd", "merge", *map(str, paths), "-o", str(combined)],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
+    combined, _ = merge_recordings(paths, d / "combined.rrd")
     return {"single": paths[0], "combined": combined}
 
 

@@ -24,7 +24,7 @@ def test_every_output_is_written(out):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rrds = sorted(p.name for p in (out / "recordings").glob("*.rrd"))
     assert {"cornering_gpc.rrd", "cornering_lqmpc.rrd", "cornering_pid.rrd"} <= set(rrds)
-    assert len(rrds) == 3 + 10                                  # cornering + path tracking
+    assert len(rrds) == 3 + 10 + 3                              # cornering + path tracking + combined
     assert not list(out.rglob("*.tmp*"))                       # atomic writes leave no temporaries
 
 

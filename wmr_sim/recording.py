@@ -48,7 +48,8 @@ import numpy as np
 
 from .errors import ConfigError, ReplayError
 
-__all__ = ["record_trace", "write_blueprint", "rerun_binary", "replay", "serve_web", "web_viewer_address",
+__all__ = ["record_trace", "merge_recordings", "write_blueprint", "rerun_binary", "replay", "serve_web",
+           "web_viewer_address",
            "VISUAL_GROUP", "ReplayError"]
 
 #: MJCF geom group of the visual geoms (robot_mjcf/wmr.xml, default class "visual").
@@ -168,6 +169,11 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
                                                colors=[[60, 80, 100, 255]], fill_mode="solid"), static=True)
             strip = np.column_stack([pose[:, 0], pose[:, 1], np.full(n, 0.001)])
             rec.log("world/path", rr.LineStrips3D([strip], radii=0.002, colors=[[240, 200, 40, 255]]), static=True)
+            est = getattr(trace, "pose_est", None)
+            if est is not None and np.all(np.isfinite(est)):   # the odometry estimate, from the start pose
+                e = np.column_stack([est[:, 0] + pose[0, 0], est[:, 1] + pose[0, 1], np.full(n, 0.0015)])
+                rec.log("world/odometry", rr.LineStrips3D([e], radii=0.0015, colors=[[230, 60, 200, 255]]),
+                        static=True)
             if plant is not None and getattr(plant, "model", None) is not None:
                 _log_robot(rec, rr, trace, plant, index)
             for w in WHEELS:
@@ -197,23 +203,24 @@ EYE_TARGET = (0.0, 0.0, 0.03)
 EYE_TRACKS = "/world/robot/frame/boxes"
 
 
-def _blueprint():
+def _blueprint(track: str = EYE_TRACKS):
     """Default layout: the robot in 3D beside the wheel angles and the voltages, on sim_time.
 
-    The 3D eye starts framed on the robot and follows it (scroll to zoom out to the whole path).
+    The 3D eye starts framed on the robot and follows it (scroll to zoom out to the whole path);
+    a combined recording (:func:`merge_recordings`) follows its first run's robot.
     """
     global _BLUEPRINT
-    if _BLUEPRINT is None:
+    if _BLUEPRINT is None or track != EYE_TRACKS:
         import rerun.blueprint as rrb
         eye = rrb.EyeControls3D(position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0),
-                                tracking_entity=EYE_TRACKS)
-        _BLUEPRINT = rrb.Blueprint(
+                                tracking_entity=track)
+        bp = rrb.Blueprint(
             rrb.Horizontal(
                 rrb.Spatial3DView(origin="world", name="robot", eye_controls=eye),
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin="plots/left/angle", name="left wheel angle [rad]"),
                     rrb.TimeSeriesView(origin="plots/right/angle", name="right wheel angle [rad]"),
-                    rrb.TimeSeriesView(origin="plots", contents=["plots/left/voltage", "plots/right/voltage"],
+                    rrb.TimeSeriesView(origin="plots", contents=["plots/left/voltage/**", "plots/right/voltage/**"],
                                        name="terminal voltage [V]"),
                 ),
                 column_shares=[3, 2],
@@ -221,17 +228,103 @@ def _blueprint():
             rrb.TimePanel(timeline="sim_time", state="collapsed"),
             collapse_panels=True,
         )
+        if track != EYE_TRACKS:
+            return bp
+        _BLUEPRINT = bp
     return _BLUEPRINT
 
 
-def write_blueprint(path) -> Path:
+def write_blueprint(path, track: str = EYE_TRACKS) -> Path:
     """Write the default viewer layout as a rerun blueprint (.rbl) for the ``wmr-sim`` recordings.
 
     ``rerun FILE.rrd layout.rbl`` opens a recording with it; ``wmr-sim replay`` does so itself.
     """
     path = Path(path)
-    _blueprint().save(APP_ID, str(path))
+    _blueprint(track).save(APP_ID, str(path))
     return path
+
+
+# -- several runs in one recording ------------------------------------------------------------------
+#: Colours of the runs of a combined recording (paths, odometry traces, robot bodies), in order.
+RUN_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+              (227, 119, 194), (127, 127, 127))
+_GEOM_KINDS = {"boxes": "Boxes3D", "cylinders": "Cylinders3D", "spheres": "Ellipsoids3D",
+               "ellipsoids": "Ellipsoids3D", "capsules": "Capsules3D"}
+
+
+def _run_label(name: str, i: int) -> str:
+    return _entity(Path(name).stem, i)
+
+
+def _merged_path(path: str, label: str) -> str | None:
+    """Where an entity of one run goes in the combined recording (None: the shared world, kept once)."""
+    parts = path.strip("/").split("/")
+    if not parts or parts[0].startswith("__"):
+        return None
+    if parts[0] == "world":
+        if len(parts) == 1 or parts[1] == "ground":
+            return None
+        return "/" + "/".join(["world", label] + parts[1:])
+    if parts[0] == "plots" and len(parts) >= 3:           # plots/<wheel>/angle/<series>, plots/<wheel>/voltage
+        return "/" + "/".join(parts[:3] + [label] + parts[3:])
+    return "/" + "/".join([label] + parts)
+
+
+def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
+    """One recording of several runs of the same manoeuvre, side by side (written atomically to ``out``).
+
+    Each run's robot, path and odometry trace go under ``world/<label>/`` (coloured per run:
+    :data:`RUN_COLORS`), its series under ``plots/<wheel>/angle/<label>/...`` and
+    ``plots/<wheel>/voltage/<label>``, all on the shared timelines, so one 3D view shows every
+    robot and one plot every run. ``labels`` default to the file names. Returns the file and the
+    entity the layout's eye should follow (the first run's frame).
+    """
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from .store import atomic_path
+    files = [_check_recording(Path(f)) for f in files]
+    if len(files) < 2:
+        raise ConfigError(f"replay: merging needs at least two recordings, got {len(files)}")
+    labels = list(labels) if labels is not None else [_run_label(f.name, i) for i, f in enumerate(files)]
+    if len(set(labels)) != len(labels):
+        labels = [f"{lab}_{i}" for i, lab in enumerate(labels)]
+    out = Path(out)
+    rec = rr.RecordingStream(APP_ID, recording_id=f"merged-{out.stem}")
+    with atomic_path(out, suffix=".rrd") as tmp:
+        rec.save(str(tmp))
+        try:
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            ground_done = False
+            for i, (f, label) in enumerate(zip(files, labels)):
+                try:
+                    chunks = RrdReader(str(f)).stream().to_chunks()
+                except Exception as exc:                  # a truncated or foreign file
+                    raise ReplayError(f"replay: {f} cannot be read as a rerun recording: {exc}") from None
+                color = [*RUN_COLORS[i % len(RUN_COLORS)], 255]
+                geoms = set()
+                for c in chunks:
+                    ep = c.entity_path
+                    if ep.strip("/") == "world/ground":
+                        if not ground_done:
+                            rec.send_chunks(c)
+                        continue
+                    new = _merged_path(ep, label)
+                    if new is None:
+                        continue
+                    rec.send_chunks(c.with_entity_path(new))
+                    kind = new.rsplit("/", 1)[-1]
+                    if c.is_static and kind in _GEOM_KINDS and "/robot/" in new:
+                        geoms.add((new, kind))
+                ground_done = True
+                # Colour per run: the path, the odometry trace and the robot's bodies (a colour override).
+                for ent in (f"world/{label}/path", f"world/{label}/odometry"):
+                    rec.log(ent, rr.LineStrips3D.from_fields(colors=[color]), static=True)
+                for ent, kind in sorted(geoms):
+                    rec.log(ent, getattr(rr, _GEOM_KINDS[kind]).from_fields(colors=[color]), static=True)
+        finally:
+            rec.disconnect()
+    return out, f"/world/{labels[0]}/robot/frame/boxes"
 
 
 def _log_robot(rec, rr, trace, plant, index) -> None:
@@ -336,20 +429,33 @@ def _check_recording(p: Path) -> Path:
 
 
 def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 9090,
-           open_browser: bool = False) -> int:
+           open_browser: bool = False, merge=None) -> int:
     """Open a recording in the rerun viewer; its exit code (130 after Ctrl-C or SIGTERM).
 
     ``web``: serve it to rerun's web viewer instead, everything on 127.0.0.1 only: the
     recording and the layout over HTTP on ``port``, the viewer page on ``web_viewer_port``
     (0: a free port for either). The viewer's address goes to stdout, one line;
     ``open_browser`` also opens it in the default browser.
+
+    ``file`` may be a list of recordings: they are combined side by side
+    (:func:`merge_recordings`) and shown together; with ``merge`` the combined recording is
+    written there and no viewer is started.
     """
-    p = _check_recording(Path(file))
+    files = [file] if isinstance(file, (str, os.PathLike)) else list(file)
+    if merge is not None:
+        out, _ = merge_recordings(files, merge)
+        print(f"wrote {out} ({len(files)} runs)")
+        return 0
     port, wport = _port("port", port), _port("web-viewer-port", web_viewer_port)
     if open_browser and not web:
         raise ConfigError("replay: --open opens the web viewer's address in a browser; it needs --web")
     with tempfile.TemporaryDirectory(prefix="wmr-sim-replay-") as tmp:
-        bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME)
+        if len(files) > 1:
+            p, track = merge_recordings(files, Path(tmp) / "combined.rrd")
+            bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME, track)
+        else:
+            p = _check_recording(Path(files[0]))
+            bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME)
         if web:
             return serve_web([p], bp, port=port, web_viewer_port=wport, open_browser=open_browser)
         return _run_until_stopped(_start(replay_command(p, blueprint=bp)))

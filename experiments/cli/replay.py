@@ -1,4 +1,4 @@
-"""``wmr-sim replay FILE.rrd [--web [--open]]``: open a recording in the rerun viewer."""
+"""``wmr-sim replay FILE.rrd [FILE.rrd ...] [--web [--open]] [--merge OUT.rrd]``: open recordings in rerun."""
 from __future__ import annotations
 
 __all__ = ["add_parser", "cmd_replay"]
@@ -6,7 +6,8 @@ __all__ = ["add_parser", "cmd_replay"]
 
 def cmd_replay(a) -> int:
     from wmr_sim.recording import replay
-    return replay(a.file, web=a.web, port=a.port, web_viewer_port=a.web_viewer_port, open_browser=a.open)
+    return replay(a.file if len(a.file) > 1 else a.file[0], web=a.web, port=a.port,
+                  web_viewer_port=a.web_viewer_port, open_browser=a.open, merge=a.merge)
 
 
 def add_parser(sub) -> None:
@@ -16,7 +17,10 @@ def add_parser(sub) -> None:
                                    "web viewer on 127.0.0.1 only and print the address that shows it. "
                                    "From another machine: ssh -N -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 "
                                    "HOST, then open the printed address (docs/replay.md).")
-    s.add_argument("file", metavar="FILE.rrd")
+    s.add_argument("file", metavar="FILE.rrd", nargs="+",
+                   help="one recording, or several runs of one manoeuvre: shown side by side in one scene")
+    s.add_argument("--merge", metavar="OUT.rrd",
+                   help="write the recordings combined side by side into OUT.rrd, open no viewer")
     s.add_argument("--web", action="store_true",
                    help="serve the web viewer and the recording on 127.0.0.1 only; print the viewer's address")
     s.add_argument("--open", action="store_true", help="with --web: also open the address in the default browser")

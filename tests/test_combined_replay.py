@@ -1,0 +1,68 @@
+"""Side-by-side replay: several runs of one manoeuvre in one recording, read back with rerun's own reader."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from experiments.cli import main
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("rec")
+    for law in ("gpc", "lqmpc"):
+        assert main(["run", "--controller", law, "--duration", "1.5", "--rrd", str(d / f"{law}.rrd"), "--json"]) == 0
+    return d
+
+
+def _entities(path):
+    from rerun.chunk import RrdReader
+    out = {}
+    for c in RrdReader(str(path)).stream().to_chunks():
+        if not c.is_static:                                # samples on the timelines
+            out[c.entity_path] = out.get(c.entity_path, 0) + c.num_rows
+    return out
+
+
+def test_merge_holds_every_runs_robot_and_series(runs, capsys):
+    out = runs / "both.rrd"
+    assert main(["replay", str(runs / "gpc.rrd"), str(runs / "lqmpc.rrd"), "--merge", str(out)]) == 0
+    merged, single = _entities(out), _entities(runs / "gpc.rrd")
+    from rerun.chunk import RrdReader
+    every = {c.entity_path for c in RrdReader(str(out)).stream().to_chunks()}
+    for law in ("gpc", "lqmpc"):
+        assert f"/world/{law}/robot/frame" in merged                       # its pose per sample
+        assert {f"/world/{law}/path", f"/world/{law}/odometry", f"/world/{law}/robot/frame/boxes"} <= every
+        for w in ("left", "right"):
+            for s in ("reference", "odometer", "true"):
+                # every sample of every series is there, once per run (151 samples of 1.5 s at 100 Hz)
+                assert merged[f"/plots/{w}/angle/{law}/{s}"] == single[f"/plots/{w}/angle/{s}"] == 151
+            assert merged[f"/plots/{w}/voltage/{law}"] == 151
+    from rerun.chunk import RrdReader
+    grounds = {c.entity_path for c in RrdReader(str(out)).stream().to_chunks() if c.entity_path.endswith("ground")}
+    assert grounds == {"/world/ground"}                                   # one shared floor
+    assert not list(runs.glob("*.tmp"))
+
+
+def test_merge_refuses_a_single_file_and_a_non_recording(runs, tmp_path, capsys):
+    assert main(["replay", str(runs / "gpc.rrd"), "--merge", str(tmp_path / "x.rrd")]) == 2
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"not a recording")
+    assert main(["replay", str(runs / "gpc.rrd"), str(bad), "--merge", str(tmp_path / "y.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "rerun recording" in err and not (tmp_path / "y.rrd").exists()
+
+
+def test_merged_runs_keep_their_own_poses(runs):
+    """The two laws' robots are different bodies in one scene: their frame poses over time differ."""
+    from rerun.chunk import RrdReader
+    out = runs / "both2.rrd"
+    assert main(["replay", str(runs / "gpc.rrd"), str(runs / "lqmpc.rrd"), "--merge", str(out)]) == 0
+    tr = {}
+    for c in RrdReader(str(out)).stream().to_chunks():
+        if c.entity_path.endswith("/robot/frame") and not c.is_static:
+            rb = c.to_record_batch()
+            tr[c.entity_path] = np.array(rb.column("Transform3D:translation").to_pylist(), dtype=float).reshape(-1, 3)
+    assert set(tr) == {"/world/gpc/robot/frame", "/world/lqmpc/robot/frame"}
+    a, b = tr.values()
+    assert a.shape == b.shape == (151, 3) and not np.allclose(a, b)
