@@ -238,6 +238,7 @@ def stop_replay(proc: subprocess.Popen, sig=signal.SIGINT) -> None:
 
 def _get(url: str, **headers) -> tuple[int, bytes, dict]:
     import urllib.error
+    import urllib.request
     req = urllib.request.Request(url, headers=headers)
     try:
         with urllib.request.urlopen(req, timeout=10) as r:
