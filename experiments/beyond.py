@@ -62,7 +62,7 @@ import numpy as np  # noqa: E402
 import controllers  # noqa: E402
 from wmr_sim import paths, setpoints  # noqa: E402
 from wmr_sim.loop import Trace  # noqa: E402
-from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, simulate  # noqa: E402
+from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, parameters, simulate  # noqa: E402
 from wmr_sim.plants import MujocoPlant  # noqa: E402
 
 from wmr_sim.store import jsonable  # noqa: E402
@@ -112,11 +112,12 @@ STICTION_STEP = {"t0": 0.5, "duration": 3.5}
 REACH_COUNTS = 2.0
 REST_WINDOW = 1.5
 # Path section.
-PATHS = {
-    "eight": lambda: paths.figure_eight(1.0, "bernoulli"),
-    "square": lambda: paths.rounded_square(1.0, 0.2, transition=0.1),
-}
-PATH_LIMITS = {"v_max": 0.3, "a_max": 0.6, "a_lat": 0.6, "t0": 0.5, "hold": 1.0}
+#: The paths driven (their one home: wmr_sim.paths.NAMED).
+PATHS = {k: paths.NAMED[k] for k in ("eight", "square")}
+#: The paths' speed profile: the run keys' defaults (path.*), 0.5 s of rest first.
+PATH_T0 = 0.5
+PATH_LIMITS = {**{k: parameters()[f"path.{k}"].default for k in ("v_max", "a_max", "a_lat")}, "t0": PATH_T0,
+               "hold": parameters()["path.hold"].default}
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -546,8 +547,9 @@ def stiction(figdir: Path) -> dict:
 # ----------------------------------------------------------------------------- d. path tracking
 def path_run(key: str, path_key: str, plant: MujocoPlant, record_bodies: bool = False):
     """Controller ``key`` along path ``path_key``; returns (trace, set points)."""
-    sp = paths.plant_path_setpoints(plant, PATHS[path_key](), **PATH_LIMITS)
-    return simulate(rundef(key), plant=plant, reference=sp.wheels, record_bodies=record_bodies), sp
+    tr = simulate(rundef(key, **{"setpoint.kind": "path", "setpoint.path": path_key, "setpoint.t0": PATH_T0}),
+                  plant=plant, record_bodies=record_bodies)
+    return tr, tr.plan
 
 
 def path_cte(tr: Trace, sp: paths.PathSetpoints) -> np.ndarray:

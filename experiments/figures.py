@@ -48,6 +48,7 @@ from wmr_sim.identify import SAMPLE_PERIOD, identify  # noqa: E402
 from wmr_sim.loop import Trace  # noqa: E402
 from wmr_sim.run import PAPER_STEP, SIDES, TS, RunDef, build_plant, simulate, trace_metrics  # noqa: E402
 from wmr_sim.run import wheel as run_wheel  # noqa: E402
+from wmr_sim.run.simulate import STEP_METRICS  # noqa: E402
 from wmr_sim.metrics import overshoot_pct  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 
@@ -107,14 +108,10 @@ def _run(name: str, params: dict | None = None, plant: str = "linear", *, on=Non
     return simulate(rundef(name, params, plant, **setpoint), plant=on)
 
 
-#: The step-response metrics of one wheel, as the figures report them.
-STEP_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
-             "final_error_rad")
-
 
 def _metrics(tr: Trace, t0: float = STEP["t0"], wheel: int = 0) -> dict:
     m = run_wheel(trace_metrics(tr, t0), SIDES[wheel])
-    return {k: m[k] for k in STEP_KEYS}
+    return {k: m[k] for k in STEP_METRICS}
 
 
 def _rms(a) -> float:

@@ -21,15 +21,14 @@ from wmr_sim.errors import ConfigError
 from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, controller_params, simulate, \
     trace_metrics
 from wmr_sim.run.keys import PLANT_KINDS
+from wmr_sim.run.simulate import STEP_METRICS
 
 from .paper import CONTROLLER_LABELS, TABLE4
 
 __all__ = ["CONTROLLERS", "runs", "table4", "format_table4"]
 
 CONTROLLERS = ("pid", "gpc", "lqmpc")
-#: The step-response metrics of one wheel, as Table 4 reports them.
-STEP_COLUMNS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
-                "final_error_rad")
+STEP_COLUMNS = STEP_METRICS
 
 
 def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS) -> dict[str, RunDef]:

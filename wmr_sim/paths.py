@@ -422,6 +422,16 @@ def path_setpoints(path: PlanarPath, wheel_radius: float, track_width: float, *,
         limits={"v_max": v_max, "a_max": a_max, "a_lat": a_lat})
 
 
+#: The named paths of ``setpoint.path`` and of the report's path studies (their one home): a Bernoulli
+#: figure-eight 1 m across, a 1 m rounded square with 0.2 m corners and 0.1 m clothoid transitions, a
+#: 0.5 m circle.
+NAMED = {
+    "eight": lambda: figure_eight(1.0, "bernoulli"),
+    "square": lambda: rounded_square(1.0, 0.2, transition=0.1),
+    "circle": lambda: circle(0.5),
+}
+
+
 def from_waypoints(xy, name: str = "waypoints", ds: float = DS) -> PlanarPath:
     """A smooth path through way-points (N, 2) [m]: a cubic spline in the chord length, resampled every ``ds``.
 
