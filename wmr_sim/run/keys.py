@@ -29,8 +29,6 @@ __all__ = ["Param", "parameters", "lookup", "check_value", "parse_text", "model_
            "ACTUATIONS", "PAPER_STEP", "TS", "tuning_owner", "controller_names", "controller_param", "ALIAS_PREFIX"]
 
 SETPOINT_KINDS = ("step", "ramp", "trapezoid", "path")
-#: Named paths of ``setpoint.path`` (wmr_sim.paths; else a CSV file of x, y way-points [m]).
-PATH_NAMES = ("eight", "square", "circle")
 PLANT_KINDS = ("mujoco", "linear")
 ACTUATIONS = ("callback", "native")
 #: Table 2's nominal vertical tyre force [N] and g [m/s^2]: MuJoCo's direct solref is per unit
@@ -170,128 +168,129 @@ def parameters() -> dict[str, Param]:
             add(_tuning_param(name, k, kind, dflt.get(k), choices.get(k)))
     add(Param("setpoint.kind", "choice", "step", choices=SETPOINT_KINDS, group="setpoint"))
     add(Param("setpoint.amplitude", "real", PAPER_STEP["amplitude"], "rad",
-              "step height; trapezoid distance; ramp cap (if set)", group="setpoint", nominal=1.0))
-    add(Param("setpoint.slope", "real", 1.0, "rad/s", "ramp slope", group="setpoint", nominal=1.0))
-    add(Param("setpoint.v_max", "real", 2.0, "rad/s", "trapezoid cruise speed", group="setpoint", nominal=2.0))
-    add(Param("setpoint.a_max", "real", 5.0, "rad/s^2", "trapezoid acceleration", group="setpoint", nominal=5.0))
+              "step height; trapezoid distance; ramp cap (if set)", group="setpoint", nominal=1.0,
+              lo=-10000.0, hi=10000.0, why='10 000 rad is 500 m of rim travel'))
+    add(Param("setpoint.slope", "real", 1.0, "rad/s", "ramp slope", group="setpoint", nominal=1.0,
+              lo=-1000.0, hi=1000.0, why='50 x the 21 rad/s no-load wheel speed at 12 V'))
+    add(Param("setpoint.v_max", "real", 2.0, "rad/s", "trapezoid cruise speed", group="setpoint", nominal=2.0,
+              lo=0.0, hi=1000.0, lo_open=True, why='50 x the no-load wheel speed'))
+    add(Param("setpoint.a_max", "real", 5.0, "rad/s^2", "trapezoid acceleration", group="setpoint", nominal=5.0,
+              lo=0.0, hi=100000.0, lo_open=True, why='far above what 12 V can give'))
     add(Param("setpoint.t0", "real", PAPER_STEP["t0"], "s", "time of the set-point change", group="setpoint",
-              nominal=1.0))
+              nominal=1.0,
+              lo=0.0, hi=DURATION_MAX_S, why='within the longest run'))
     add(Param("setpoint.duration", "real", PAPER_STEP["duration"], "s", "run length", group="setpoint",
-              nominal=4.0))
+              nominal=4.0,
+              lo=0.0, hi=DURATION_MAX_S, lo_open=True, why='1 h at 100 Hz is 360 000 samples, about 70 MB of trace'))
     add(Param("setpoint.right_scale", "real", 1.0, "-",
-              "right wheel set point = right_scale * left (-1: turn in place)", group="setpoint"))
+              "right wheel set point = right_scale * left (-1: turn in place)", group="setpoint",
+              lo=-100.0, hi=100.0, why="a wheel set point 100 x the other's"))
     add(Param("setpoint.path", "str", "eight", "", "with setpoint.kind = 'path': 'eight' (Bernoulli, 1 m), "
               "'square' (1 m, 0.2 m corners), 'circle' (0.5 m) or a CSV file of x, y way-points [m]",
               group="setpoint"))
-    add(Param("path.v_max", "real", 0.3, "m/s", "path: rim speed limit of the faster wheel", group="path"))
+    add(Param("path.v_max", "real", 0.3, "m/s", "path: rim speed limit of the faster wheel", group="path",
+              lo=0.0, hi=5.0, lo_open=True, why="m/s: 5 x the motors' no-load rim speed"))
     add(Param("path.a_max", "real", 0.6, "m/s^2", "path: rim acceleration limit (tangential and from "
-              "curvature change)", group="path"))
-    add(Param("path.a_lat", "real", 0.6, "m/s^2", "path: lateral acceleration limit", group="path"))
-    add(Param("path.hold", "real", 1.0, "s", "path: hold at the end", group="path"))
+              "curvature change)", group="path",
+              lo=0.0, hi=50.0, lo_open=True, why='m/s^2'))
+    add(Param("path.a_lat", "real", 0.6, "m/s^2", "path: lateral acceleration limit", group="path",
+              lo=0.0, hi=50.0, lo_open=True, why='m/s^2'))
+    add(Param("path.hold", "real", 1.0, "s", "path: hold at the end", group="path",
+              lo=0.0, hi=60.0, why='s'))
     add(Param("pose.feedback", "choice", "none", choices=("none", "odometry", "truth"), group="pose",
               doc="path following: 'none' (the wheel set points of the plan, open loop in the pose), "
                   "'odometry' (Kanayama's law on the odometry estimate) or 'truth' (on the true pose)"))
-    add(Param("pose.k_x", "real", 5.0, "1/s", "Kanayama gain on the longitudinal error", group="pose"))
-    add(Param("pose.k_y", "real", 64.0, "1/m^2", "Kanayama gain on the lateral error", group="pose"))
-    add(Param("pose.k_psi", "real", 16.0, "1/m", "Kanayama gain on the heading error", group="pose"))
+    add(Param("pose.k_x", "real", 5.0, "1/s", "Kanayama gain on the longitudinal error", group="pose",
+              lo=0.0, hi=1000.0, why='1/s'))
+    add(Param("pose.k_y", "real", 64.0, "1/m^2", "Kanayama gain on the lateral error", group="pose",
+              lo=0.0, hi=100000.0, why='1/m^2'))
+    add(Param("pose.k_psi", "real", 16.0, "1/m", "Kanayama gain on the heading error", group="pose",
+              lo=0.0, hi=1000.0, why='1/m'))
     add(Param("odometry.track_scale", "real", 1.0, "-", "odometry's assumed odometer track / the true one "
-              "(a miscalibrated estimator)", group="odometry"))
+              "(a miscalibrated estimator)", group="odometry",
+              lo=0.5, hi=2.0, why='a track wrong by more than 2 x is not a calibration error'))
     add(Param("odometry.distance_scale", "real", 1.0, "-", "odometry's assumed distance per count / the true "
-              "one", group="odometry"))
+              "one", group="odometry",
+              lo=0.5, hi=2.0, why='a count size wrong by more than 2 x is not a calibration error'))
     add(Param("plant.kind", "choice", "mujoco", choices=PLANT_KINDS, group="plant"))
     add(Param("plant.actuation", "choice", "callback", choices=ACTUATIONS, group="plant",
               doc="MuJoCo motor model: Python callback (reference) or native dcmotor"))
     add(Param("plant.timestep", "real_or_none", None, "s", "physics timestep (none: the file's 1 ms)",
-              group="plant"))
-    add(Param("plant.settle", "real", 0.5, "s", "settling time at rest after loading", group="plant"))
+              group="plant",
+              lo=1e-05, hi=0.01, why='1000 physics steps per control period at most, and at least one'))
+    add(Param("plant.settle", "real", 0.5, "s", "settling time at rest after loading", group="plant",
+              lo=0.0, hi=10.0, why='the robot settles on its contacts in well under a second'))
     add(Param("plant.mjcf", "path_or_none", None, "", "a robot MJCF file with the named elements of "
               "robot_mjcf/README.md (none: the shipped robot_mjcf/scene.xml)", group="plant"))
-    add(Param("plant.K", "real", None, "rad/s/V", "linear plant gain (default 1.715, Eq. 5)", group="plant"))
-    add(Param("plant.tau", "real", None, "s", "linear plant time constant (default 0.09, Eq. 5)", group="plant"))
+    add(Param("plant.K", "real", None, "rad/s/V", "linear plant gain (default 1.715, Eq. 5)", group="plant",
+              lo=0.0, hi=1000.0, lo_open=True, why="a gain of 1.7 rad/s/V is the paper's"))
+    add(Param("plant.tau", "real", None, "s", "linear plant time constant (default 0.09, Eq. 5)", group="plant",
+              lo=0.0001, hi=100.0, why="0.09 s is the paper's"))
     add(Param("plant.quantise", "bool", False, "", "linear plant: quantise to odometer counts", group="plant"))
     add(Param("loop.friction_ff", "real", None, "V",
               "friction feedforward of the controller (default: the nominal 0.66 V on MuJoCo, 0 on linear; "
-              "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop"))
+              "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop",
+              lo=0.0, hi=12.0, why='the 12 V supply'))
     add(Param("loop.delay", "delay", 0.0, "s", "computation delay: the voltage computed at t_k reaches the "
               "motor at t_k + delay; 'pic32': the paper's iteration times (PID 1 ms, GPC 6.7 ms, LQ-MPC 4 ms, assumed for the coupled law); "
               "'measured': each sample's compute time x loop.cpu_scale", choices=DELAY_NAMES, group="loop"))
     add(Param("loop.cpu_scale", "real", 1.0, "-", "with loop.delay = 'measured': the target's slowness "
-              "against this machine (compute time factor)", group="loop"))
-    add(Param("driver.pwm_bits", "int", 0, "bits", "PWM duty-cycle resolution (0: continuous)", group="power"))
+              "against this machine (compute time factor)", group="loop",
+              lo=0.0, hi=10000.0, lo_open=True, why='the target 10 000 x slower than this machine'))
+    add(Param("driver.pwm_bits", "int", 0, "bits", "PWM duty-cycle resolution (0: continuous)", group="power",
+              lo=0, hi=16, why='a 16-bit PWM is finer than any motor driver'))
     add(Param("driver.deadband_v", "real", 0.0, "V", "command magnitude below which the bridge outputs nothing",
-              group="power"))
+              group="power",
+              lo=0.0, hi=12.0, why='the 12 V supply'))
     add(Param("battery.v_open", "real_or_none", None, "V", "battery open-circuit voltage (none: an ideal "
-              "12 V source); a charged lead-acid battery about 12.7 V, a tired one about 11.8 V", group="power"))
+              "12 V source); a charged lead-acid battery about 12.7 V, a tired one about 11.8 V", group="power",
+              lo=0.0, hi=48.0, lo_open=True, why='the motors are rated 12 V'))
     add(Param("battery.r_internal", "real", 0.0, "ohm", "battery internal resistance: the bus voltage sags by "
-              "r_internal x (|i_left| + |i_right|)", group="power"))
+              "r_internal x (|i_left| + |i_right|)", group="power",
+              lo=0.0, hi=10.0, why='ohm'))
     add(Param("design.model", "str", "paper", "", "the controllers' design model: 'paper' (Eq. 5), "
               "'identified' (identify this run's robot first) or a file of `wmr-sim identify --save`",
               group="design"))
-    add(Param("seed", "int", 0, "", "seed of the run's odometer noise", group="seed"))
-    add(Param("sample", "int", 0, "", "index of the random draw (set by a spec's [random] table)", group="seed"))
+    add(Param("seed", "int", 0, "", "seed of the run's odometer noise", group="seed",
+              lo=0, hi=2 ** 63 - 1, why='numpy seeds are non-negative'))
+    add(Param("sample", "int", 0, "", "index of the random draw (set by a spec's [random] table)", group="seed",
+              lo=0, hi=2 ** 63 - 1, why='a draw index'))
     for k, (unit, doc) in MODEL_PARAMS.items():    # nominal values: model_param() reads them from the MJCF
         add(Param(f"model.{k}", "real", None, unit, doc, group="model"))
     P.update(_robot_params())
     return _bounded(P)
 
 
-#: Bounds of the numeric run keys: (lo, hi, lo_open, why). Sizes are bounded by what this machine holds
-#: and runs in reasonable time, physical values by what is physically meaningful for this robot.
+#: Bounds of the generated run keys (model edits, robot constants): (lo, hi, lo_open, why); the keys defined
+#: one by one in :func:`parameters` carry theirs in their definition. Sizes are bounded by what this machine
+#: holds and runs in reasonable time, physical values by what is physically meaningful for this robot.
 DURATION_MAX_S = 3600.0
 #: Physics steps of one run at most (duration / timestep): about 3 minutes of CPU at ~3 us a step.
 PHYSICS_STEPS_MAX = 50_000_000
 _POS = True
 BOUNDS = {
-    "setpoint.amplitude": (-1e4, 1e4, False, "10 000 rad is 500 m of rim travel"),
-    "setpoint.slope": (-1e3, 1e3, False, "50 x the 21 rad/s no-load wheel speed at 12 V"),
-    "setpoint.v_max": (0.0, 1e3, _POS, "50 x the no-load wheel speed"),
-    "setpoint.a_max": (0.0, 1e5, _POS, "far above what 12 V can give"),
-    "setpoint.t0": (0.0, DURATION_MAX_S, False, "within the longest run"),
-    "setpoint.duration": (0.0, DURATION_MAX_S, _POS, "1 h at 100 Hz is 360 000 samples, about 70 MB of trace"),
-    "setpoint.right_scale": (-100.0, 100.0, False, "a wheel set point 100 x the other's"),
-    "plant.timestep": (1e-5, 0.01, False, "1000 physics steps per control period at most, and at least one"),
-    "plant.settle": (0.0, 10.0, False, "the robot settles on its contacts in well under a second"),
-    "plant.K": (0.0, 1e3, _POS, "a gain of 1.7 rad/s/V is the paper's"),
-    "plant.tau": (1e-4, 100.0, False, "0.09 s is the paper's"),
-    "loop.friction_ff": (0.0, 12.0, False, "the 12 V supply"),
-    "seed": (0, 2 ** 63 - 1, False, "numpy seeds are non-negative"),
-    "loop.cpu_scale": (0.0, 1e4, _POS, "the target 10 000 x slower than this machine"),
-    "path.v_max": (0.0, 5.0, _POS, "m/s: 5 x the motors' no-load rim speed"),
-    "path.a_max": (0.0, 50.0, _POS, "m/s^2"),
-    "path.a_lat": (0.0, 50.0, _POS, "m/s^2"),
-    "path.hold": (0.0, 60.0, False, "s"),
-    "pose.k_x": (0.0, 1e3, False, "1/s"),
-    "pose.k_y": (0.0, 1e5, False, "1/m^2"),
-    "pose.k_psi": (0.0, 1e3, False, "1/m"),
-    "odometry.track_scale": (0.5, 2.0, False, "a track wrong by more than 2 x is not a calibration error"),
-    "odometry.distance_scale": (0.5, 2.0, False, "a count size wrong by more than 2 x is not a calibration error"),
-    "driver.pwm_bits": (0, 16, False, "a 16-bit PWM is finer than any motor driver"),
-    "driver.deadband_v": (0.0, 12.0, False, "the 12 V supply"),
-    "battery.v_open": (0.0, 48.0, _POS, "the motors are rated 12 V"),
-    "battery.r_internal": (0.0, 10.0, False, "ohm"),
-    "sample": (0, 2 ** 63 - 1, False, "a draw index"),
-    "model.mass_scale": (0.0, 100.0, _POS, "a robot 100 x heavier"),
-    "model.frame_mass": (0.0, 1e3, _POS, "kg"),
-    "model.motor_mass": (0.0, 1e3, _POS, "kg"),
-    "model.wheel_mass": (0.0, 1e3, _POS, "kg"),
-    "model.tyre_friction": (0.0, 10.0, False, "-"),
-    "model.tyre_stiffness": (0.0, 1e9, _POS, "N/m"),
-    "model.tyre_damping": (0.0, 1e7, False, "N s/m"),
-    "model.caster_friction": (0.0, 10.0, False, "-"),
-    "model.armature": (0.0, 10.0, False, "kg m^2"),
-    "model.odometer_x": (-0.2, 0.2, False, "m: within the frame"),
-    "motor.R": (0.0, 1e3, _POS, "ohm"),
-    "motor.L": (0.0, 10.0, _POS, "H"),
-    "motor.Km": (0.0, 100.0, _POS, "N m/A"),
-    "motor.Kb": (0.0, 100.0, _POS, "V s/rad"),
-    "motor.B": (0.0, 100.0, False, "N m s/rad"),
-    "motor.u_max": (0.0, 1e3, _POS, "V"),
-    "friction.compensation_v": (0.0, 100.0, False, "V"),
-    "friction.static_ratio": (1.0, 100.0, False, "static friction is at least the Coulomb friction"),
-    "friction.stribeck_speed": (0.0, 1e3, _POS, "rad/s"),
-    "odometer.counts_per_rev": (1, 10_000_000, False, "counts/rev"),
-    "odometer.pulse_length": (0.0, 1.0, _POS, "m"),
-    "odometer.noise_std_counts": (0.0, 1e4, False, "counts"),
+    "model.mass_scale": (0.0, 100.0, _POS, 'a robot 100 x heavier'),
+    "model.frame_mass": (0.0, 1000.0, _POS, 'kg'),
+    "model.motor_mass": (0.0, 1000.0, _POS, 'kg'),
+    "model.wheel_mass": (0.0, 1000.0, _POS, 'kg'),
+    "model.tyre_friction": (0.0, 10.0, False, '-'),
+    "model.tyre_stiffness": (0.0, 1000000000.0, _POS, 'N/m'),
+    "model.tyre_damping": (0.0, 10000000.0, False, 'N s/m'),
+    "model.caster_friction": (0.0, 10.0, False, '-'),
+    "model.armature": (0.0, 10.0, False, 'kg m^2'),
+    "model.odometer_x": (-0.2, 0.2, False, 'm: within the frame'),
+    "motor.R": (0.0, 1000.0, _POS, 'ohm'),
+    "motor.L": (0.0, 10.0, _POS, 'H'),
+    "motor.Km": (0.0, 100.0, _POS, 'N m/A'),
+    "motor.Kb": (0.0, 100.0, _POS, 'V s/rad'),
+    "motor.B": (0.0, 100.0, False, 'N m s/rad'),
+    "motor.u_max": (0.0, 1000.0, _POS, 'V'),
+    "friction.compensation_v": (0.0, 100.0, False, 'V'),
+    "friction.static_ratio": (1.0, 100.0, False, 'static friction is at least the Coulomb friction'),
+    "friction.stribeck_speed": (0.0, 1000.0, _POS, 'rad/s'),
+    "odometer.counts_per_rev": (1, 10000000, False, 'counts/rev'),
+    "odometer.pulse_length": (0.0, 1.0, _POS, 'm'),
+    "odometer.noise_std_counts": (0.0, 10000.0, False, 'counts'),
 }
 
 

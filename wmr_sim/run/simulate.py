@@ -18,7 +18,8 @@ from ..errors import ConfigError, InputError, WmrSimError
 from .keys import GRAVITY, TYRE_NOMINAL_LOAD_N
 
 __all__ = ["simulate", "trace_metrics", "build_plant", "build_controllers", "reference", "make_edit",
-           "robot_params", "friction_ff", "WHEEL_METRICS", "RUN_METRICS", "METRIC_NAMES", "SIDES"]
+           "robot_params", "friction_ff", "WHEEL_METRICS", "RUN_METRICS", "METRIC_NAMES", "SIDES", "STEP_METRICS",
+           "named_path"]
 
 SIDES = ("left", "right")
 #: Per-wheel metrics (``<name>_left``, ``<name>_right``); a check may name them without the suffix.
@@ -30,7 +31,9 @@ RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_ma
                "odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
                "final_position_error_m", "final_heading_error_deg")
 METRIC_NAMES = tuple(f"{m}_{s}" for m in WHEEL_METRICS for s in SIDES) + RUN_METRICS
-_STEP_METRICS = WHEEL_METRICS[:6]
+#: The step-response metrics of one wheel (:func:`wmr_sim.metrics.step_metrics`), as Table 4 and the figures
+#: report them.
+STEP_METRICS = WHEEL_METRICS[:6]
 
 
 # -- model variants ---------------------------------------------------------------------------------
@@ -187,18 +190,15 @@ def design_model(rd):
 _PLANS: dict = {}
 
 
-def _named_path(name: str):
+def named_path(name: str):
+    """The :class:`~wmr_sim.paths.PlanarPath` of ``setpoint.path``: a name of :data:`wmr_sim.paths.NAMED`
+    or a CSV file of x, y way-points."""
     from .. import paths
-    from .keys import PATH_NAMES
-    if name == "eight":
-        return paths.figure_eight(1.0, "bernoulli")
-    if name == "square":
-        return paths.rounded_square(1.0, 0.2, transition=0.1)
-    if name == "circle":
-        return paths.circle(0.5)
+    if name in paths.NAMED:
+        return paths.NAMED[name]()
     p = Path(name)
     if p.suffix.lower() != ".csv" and not p.is_file():
-        raise ConfigError(f"setpoint.path: expected one of {list(PATH_NAMES)} or a CSV file of x, y way-points, "
+        raise ConfigError(f"setpoint.path: expected one of {list(paths.NAMED)} or a CSV file of x, y way-points, "
                           f"got {name!r}")
     return paths.from_waypoints_file(p)
 
@@ -214,7 +214,7 @@ def path_plan(rd, index=None):
     key = (rd.get("setpoint.path"), rd.get("path.v_max"), rd.get("path.a_max"), rd.get("path.a_lat"),
            rd.t0, rd.get("path.hold"), index.wheel_radius, index.track_width)
     if key not in _PLANS:
-        sp = paths.path_setpoints(_named_path(rd.get("setpoint.path")), index.wheel_radius, index.track_width,
+        sp = paths.path_setpoints(named_path(rd.get("setpoint.path")), index.wheel_radius, index.track_width,
                                   v_max=rd.get("path.v_max"), a_max=rd.get("path.a_max"),
                                   a_lat=rd.get("path.a_lat"), t0=rd.t0, hold=rd.get("path.hold"))
         if sp.t[-1] > DURATION_MAX_S:
@@ -364,7 +364,7 @@ def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
             m = step_metrics(tr.t, tr.ref[:, j], tr.y[:, j], tr.u[:, j], t0)
         except (ValueError, ZeroDivisionError):
             m = {}
-        for k in _STEP_METRICS:
+        for k in STEP_METRICS:
             out[f"{k}_{side}"] = float(m.get(k, math.nan))
         e = tr.ref[:, j] - tr.y[:, j]
         out[f"rms_error_rad_{side}"] = float(np.sqrt(np.mean(e * e)))
