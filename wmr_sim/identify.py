@@ -243,6 +243,11 @@ def design_model_for(rd, kind: str):
             _DESIGN_CACHE[key] = (r.K, r.tau)
         K, tau = _DESIGN_CACHE[key]
     else:
-        K, tau = load_saved_model(kind)
+        from pathlib import Path
+        p = Path(kind)
+        key = ("file", str(p.resolve()), p.stat().st_mtime_ns if p.is_file() else None)
+        if key not in _DESIGN_CACHE:
+            _DESIGN_CACHE[key] = load_saved_model(p)      # read once per file version, not per build
+        K, tau = _DESIGN_CACHE[key]
     m = discretise(black_box_tf(K, tau), TS_PAPER)
     return m, {"model": kind, "K": K, "tau": tau}
