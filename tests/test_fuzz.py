@@ -128,14 +128,16 @@ def test_regression_cases_are_one_line_exit_2(tmp_path, monkeypatch, argv, word)
     assert word in err, (word, err)
 
 
-def test_huge_spec_is_refused_in_well_under_a_second():
+def test_huge_spec_is_refused_before_a_single_run_is_expanded(monkeypatch):
+    """Counted, not expanded: not one run configuration (or its id) is made before the refusal, so the answer
+    does not grow with the spec (measured: 0.09 s in-process for 1e8 samples; not a timed test)."""
+    import wmr_sim.sweep.spec as sp
     from wmr_sim.errors import ConfigError
-    from wmr_sim.sweep import parse_spec
-    parse_spec({"base": {"plant": {"kind": "linear"}}})     # warm the run-key table
-    t = time.perf_counter()
-    with pytest.raises(ConfigError, match="200000"):
-        parse_spec({"random": {"samples": 100_000_000, "model": {"mass_scale": {"uniform": [0.8, 1.2]}}}})
-    assert time.perf_counter() - t < 0.5
+    made = []
+    monkeypatch.setattr(sp, "run_id", lambda cfg: made.append(cfg) or "x")
+    with pytest.raises(ConfigError, match="100000000 runs"):
+        sp.parse_spec({"random": {"samples": 100_000_000, "model": {"mass_scale": {"uniform": [0.8, 1.2]}}}})
+    assert made == []
 
 
 def test_an_internal_error_is_one_line_and_the_traceback_only_with_debug(monkeypatch, tmp_path):

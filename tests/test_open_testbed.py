@@ -153,8 +153,7 @@ def test_set_takes_any_run_key(capsys):
     assert "model.mass_scale" in one_line(capsys, "run", "--plant", "linear", "--set", "model.mass_scale=1.2")
     assert "bogus" in one_line(capsys, "run", "--set", "plant.bogus=1")
     assert "given by an option" in one_line(capsys, "run", "--plant", "linear", "--set", "plant.kind=mujoco")
-    assert "KEY" in one_line(capsys, "run", "--set", "plant.kind") or "NAME=VALUE" in one_line(
-        capsys, "run", "--set", "plant.kind")
+    assert "NAME=VALUE" in one_line(capsys, "run", "--set", "plant.kind")
 
 
 def test_same_run_keys_same_run_id_from_run_and_sweep():

@@ -110,7 +110,7 @@ def test_a_csv_of_way_points_is_a_path(tmp_path, capsys):
     assert "MuJoCo" in capsys.readouterr().err
 
 
-def test_path_runs_in_a_sweep_and_a_check(tmp_path):
+def test_path_runs_in_a_check(tmp_path):
     from wmr_sim.checks import parse_checks, run_checks
     cs = parse_checks({"check": {"eight_truth": {"controller": "gpc", "setpoint": {"kind": "path", "path": "eight"},
                                                  "pose": {"feedback": "truth"},
