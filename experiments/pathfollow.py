@@ -112,8 +112,10 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
     L += [f"![path following](figures/{f})", "",
           "On the model robot the odometry drifts by about "
           f"{1e3 * np.median([mdl[p][law]['none']['odometry_drift_m'] for p in mdl for law in LAWS]):.0f} mm over a "
-          "path: its odometer wheels sit 70 mm behind the axle (the model README's estimate), so every turn drags "
-          "them sideways and they over-count; feedback on that estimate follows the estimate, not the path, and "
+          "path: its odometer wheels trail 70 mm behind the axle (the model README's estimate; they are the "
+          "frame's rear support), so every turn drags them sideways, and MuJoCo's sliding contact sinks deeper "
+          "into the floor than a rolling one, shortening their rolling radius: they over-count by about 1 % "
+          "(robot_mjcf/README.md, \"Odometer position\"); feedback on that estimate follows the estimate, not the path, and "
           "only true-pose feedback brings the error down to a few millimetres. With the odometers on the axle "
           "line the estimate stays within "
           f"{1e3 * max(axl[p][law]['none']['odometry_drift_m'] for p in axl for law in LAWS):.1f} mm of the truth "

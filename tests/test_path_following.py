@@ -37,12 +37,83 @@ def _path(controller="gpc", path="circle", feedback="none", **keys):
 
 def test_odometry_matches_the_true_pose_when_the_odometers_do_not_scrub():
     """Odometers on the axle line (model.odometer_x = 0): a lap of the 0.5 m circle without slip, the estimate
-    within 1 mm and 0.1 degree of the truth. The shipped robot's odometers sit 70 mm behind the axle (an
-    estimate of the model README): turning drags them sideways, and the estimate drifts by ~20 mm a lap."""
+    within 1 mm and 0.1 degree of the truth. The shipped robot's odometers trail 70 mm behind the axle: turning
+    drags them sideways, and the estimate drifts by ~20 mm a lap (the next test says why)."""
     _, m = _path(**{"model.odometer_x": 0.0})
     assert m["odometry_drift_m"] < 1e-3 and abs(m["odometry_heading_drift_deg"]) < 0.1, m
     _, m = _path()
     assert m["odometry_drift_m"] > 5e-3                 # the scrub of the shipped geometry, made visible
+
+
+def _odometer_contacts(keys):
+    """A lap of the 0.5 m circle (GPC), recording at every physics step the left odometer's contact depth and
+    its rolling speed (hinge rate x radius) against the frame's speed along its x axis at the odometer."""
+    import mujoco
+
+    from wmr_sim.run import build_plant
+    rd = RunDef.from_keys({"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "circle",
+                           "setpoint.t0": 0.5, **keys})
+    plant = build_plant(rd)
+    m, d = plant.model, plant.data
+    geom, body, frame = m.geom("left_odometer_wheel").id, m.body("left_odometer").id, m.body("frame").id
+    dof = m.jnt_dofadr[m.joint("left_odometer").id]
+    r = float(m.geom_size[geom][0])
+    depth, roll, ground, v6 = [], [], [], np.zeros(6)
+    advance = plant.advance
+
+    def stepwise(n):
+        for _ in range(n):
+            advance(1)
+            depth.append(max((-d.contact[c].dist for c in range(d.ncon) if geom in (d.contact[c].geom1,
+                                                                                      d.contact[c].geom2)),
+                             default=np.nan))
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, v6, 0)
+            ground.append((d.xmat[frame].reshape(3, 3).T @ v6[3:])[0])
+            roll.append(abs(d.qvel[dof]) * r)
+    plant.advance = stepwise
+    simulate(rd, plant=plant)
+    depth, roll, ground = (np.array(a) for a in (depth, roll, ground))
+    turning = np.abs(ground) > 0.05
+    return np.nanmedian(depth[turning]), roll[turning].sum() / np.abs(ground[turning]).sum() - 1.0, r
+
+
+def test_trailing_odometers_over_count_because_the_sliding_contact_sinks():
+    """Why trailing odometers drift: in a turn the odometer 70 mm behind the axle is dragged sideways, and
+    MuJoCo's sliding (elliptic-cone) contact sinks far deeper into the floor than a rolling one at the same
+    2 N load. MuJoCo puts the contact point in the middle of the penetration, so the wheel rolls on a radius
+    r - depth/2 and, by hand geometry, over-counts by depth / (2 r - depth). The over-count measured from the
+    hinge rate against the frame's own speed matches that prediction; on the axle line nothing sinks."""
+    depth, over, r = _odometer_contacts({})
+    depth0, over0, _ = _odometer_contacts({"model.odometer_x": 0.0})
+    assert depth > 10 * depth0, (depth, depth0)                  # measured ~0.3 mm against 13 um
+    predicted = depth / (2 * r - depth)
+    assert over > 0.004 and abs(over - predicted) < 0.3 * predicted, (over, predicted)
+    assert abs(over0) < 1e-3, over0
+
+
+def test_the_trailing_odometers_hold_the_robot_from_tipping_back():
+    """The trailing odometers are the frame's only rear support (the caster is 130 mm ahead, the centre of mass
+    20 mm ahead of the axle): on Fig. 16's 30 rad step at 12 V the motors' reaction pitches the frame nose-up.
+    With them on the axle line the robot rears up past 45 degrees; as modelled it pitches by a few degrees."""
+    import mujoco
+
+    from wmr_sim.run import build_plant
+
+    def peak_pitch(keys):
+        rd = RunDef.from_keys({"controller": "gpc", "setpoint.amplitude": 30.0, "setpoint.t0": 1.0,
+                               "setpoint.duration": 3.0, **keys})
+        plant = build_plant(rd)
+        d, frame, worst = plant.data, plant.model.body("frame").id, [0.0]
+        advance = plant.advance
+
+        def track(n):
+            advance(n)
+            worst[0] = max(worst[0], math.degrees(math.asin(min(1.0, abs(d.xmat[frame][6])))))  # |R_zx| = sin pitch
+        plant.advance = track
+        simulate(rd, plant=plant)
+        return worst[0]
+    assert peak_pitch({"model.odometer_x": 0.0}) > 45.0
+    assert peak_pitch({}) < 15.0
 
 
 #: Cross-track RMS [m] of the open-loop path tracking before this work (issue 12, from the report of the
