@@ -4,10 +4,11 @@ Runs (MuJoCo robot, run keys of docs/sweeps.md): the paper's three laws on the
 figure-eight and the rounded square (``setpoint.kind = "path"``), with
 ``pose.feedback`` = none (the wheel set points of the plan: open loop in the
 pose), odometry (Kanayama's law on the odometry estimate, :mod:`wmr_sim.pose`)
-and truth (the same law on the true pose), on the model's robot (odometers 70 mm
-behind the axle, an estimate of the model README) and on the same robot with its
-odometers on the axle line (``model.odometer_x = 0``), where turning does not
-drag them sideways. A slip scenario (tyre friction 0.15, hard acceleration)
+and truth (the same law on the true pose), on the model's robot, whose encoders read
+their odometer wheels rolling on the floor (``odometer.sensor = "rolling"``, the
+default), and with the encoders reading the simulated wheels' hinges instead
+(``odometer.sensor = "hinge"``), which MuJoCo's contact makes over-count in turns
+(robot_mjcf/README.md, "Odometer position"). A slip scenario (tyre friction 0.15, hard acceleration)
 splits the final error into odometry drift and tracking error.
 """
 from __future__ import annotations
@@ -33,7 +34,8 @@ from .paper import CONTROLLER_LABELS  # noqa: E402
 __all__ = ["spec", "SLIP", "pathfollow_section"]
 
 LAWS = ("pid", "gpc", "lqmpc")
-ROBOTS = {"model": {}, "axle odometers": {"odometer_x": 0.0}}
+#: The two encoder models: the default (rolling) and the simulated wheel's hinge.
+ROBOTS = {"model": {}, "hinge sensor": {"odometer.sensor": "hinge"}}
 #: The slip scenario: slippery tyres and a hard acceleration along the figure-eight.
 SLIP = {"model.tyre_friction": 0.15, "path.a_max": 3.0, "path.v_max": 0.5}
 
@@ -43,7 +45,7 @@ def spec() -> dict:
     return {"sweep": {"name": "pathfollow", "traces": False},
             "base": {"setpoint": {"kind": "path", "t0": 0.5}},
             "grid": {"controller": list(LAWS), "setpoint": {"path": ["eight", "square"]},
-                     "pose": {"feedback": ["none", "odometry", "truth"]}, "model": {"odometer_x": [-0.07, 0.0]}}}
+                     "pose": {"feedback": ["none", "odometry", "truth"]}, "odometer": {"sensor": ["rolling", "hinge"]}}}
 
 
 def _xy_figure(figdir: Path, traces: dict, slip) -> str:
@@ -69,18 +71,17 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
     rows = list(run_rows(expand(parse_spec(spec(), source="pathfollow")), executor=executor, workers=2).values())
     table = {}
     for r in rows:
-        robot = "model" if r["model.odometer_x"] == -0.07 else "axle odometers"
+        robot = "model" if r["odometer.sensor"] == "rolling" else "hinge sensor"
         table.setdefault(robot, {}).setdefault(r["setpoint.path"], {}).setdefault(r["controller"], {})[
             r["pose.feedback"]] = {k: r[k] for k in ("cross_track_rms_m", "final_position_error_m",
                                                       "odometry_drift_m", "odometry_heading_drift_deg")}
     base = {"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "eight", "setpoint.t0": 0.5,
             "pose.feedback": "odometry"}
-    traces = {f"odometry feedback, {name}": simulate(RunDef.from_keys({**base, **{f"model.{k}": v
-                                                                                  for k, v in edits.items()}}))
+    traces = {f"odometry feedback, {name}": simulate(RunDef.from_keys({**base, **edits}))
               for name, edits in ROBOTS.items()}
     slips = {}
     for name, edits in ROBOTS.items():
-        rd = RunDef.from_keys({**base, "pose.feedback": "none", **SLIP, **{f"model.{k}": v for k, v in edits.items()}})
+        rd = RunDef.from_keys({**base, "pose.feedback": "none", **SLIP, **edits})
         tr = simulate(rd)
         m = trace_metrics(tr, rd)
         slips[name] = (tr, {"final_position_error_m": m["final_position_error_m"],
@@ -96,8 +97,8 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
          "profile bounds the rim speed (0.3 m/s) and acceleration (0.6 m/s², now including the part from "
          "curvature change). Cross-track RMS and final position error of the true pose [mm]; odometry drift = "
          "estimate against truth at the end [mm].", ""]
-    for robot, by_path in table.items():
-        L += [f"**{'The model robot (odometers 70 mm behind the axle)' if robot == 'model' else 'Odometers on the axle line (model.odometer_x = 0)'}**", "",
+    for robot, by_path in ((name, table[name]) for name in ROBOTS):
+        L += [f"**{'The model robot (encoders read the rolling odometer wheels)' if robot == 'model' else 'Encoders reading the simulated wheel hinges (odometer.sensor = hinge)'}**", "",
               "| path | law | open loop: cross-track / final | odometry feedback | true-pose feedback | odometry drift (open loop) |",
               "|---|---|---|---|---|---|"]
         for path, by_law in by_path.items():
@@ -108,19 +109,17 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
                 L.append(f"| {path} | {CONTROLLER_LABELS[law]} | {cell['none']} | {cell['odometry']} | "
                          f"{cell['truth']} | {1e3 * c['none']['odometry_drift_m']:.1f} |")
         L.append("")
-    mdl, axl = table["model"], table["axle odometers"]
+    mdl, hng = table["model"], table["hinge sensor"]
     L += [f"![path following](figures/{f})", "",
-          "On the model robot the odometry drifts by about "
-          f"{1e3 * np.median([mdl[p][law]['none']['odometry_drift_m'] for p in mdl for law in LAWS]):.0f} mm over a "
-          "path: its odometer wheels trail 70 mm behind the axle (the model README's estimate; they are the "
-          "frame's rear support), so every turn drags them sideways, and MuJoCo's sliding contact sinks deeper "
-          "into the floor than a rolling one, shortening their rolling radius: they over-count by about 1 % "
-          "(robot_mjcf/README.md, \"Odometer position\"); feedback on that estimate follows the estimate, not the path, and "
-          "only true-pose feedback brings the error down to a few millimetres. With the odometers on the axle "
-          "line the estimate stays within "
-          f"{1e3 * max(axl[p][law]['none']['odometry_drift_m'] for p in axl for law in LAWS):.1f} mm of the truth "
-          "and odometry feedback does as well as true-pose feedback: where the real robot's odometers sit decides "
-          "whether its odometry can be trusted in turns.", "",
+          "On the model robot the odometry estimate stays within "
+          f"{1e3 * max(mdl[p][law]['none']['odometry_drift_m'] for p in mdl for law in LAWS):.1f} mm of the truth "
+          "over a whole path, so odometry feedback does as well as true-pose feedback. Its odometer wheels trail "
+          "70 mm behind the axle (they are the frame's rear support), so every turn drags them sideways; a real "
+          "wheel still rolls exactly along its heading, but MuJoCo's sliding contact sinks deeper into the floor "
+          "than a rolling one and the simulated wheel's hinge over-counts by about 1 % (robot_mjcf/README.md, "
+          "\"Odometer position\"). Read from that hinge, the estimate drifts by about "
+          f"{1e3 * np.median([hng[p][law]['none']['odometry_drift_m'] for p in hng for law in LAWS]):.0f} mm over a "
+          "path, and feedback on it follows the estimate, not the path.", "",
           "Slip (tyre friction 0.15, rim acceleration up to 3 m/s², rim speed 0.5 m/s, GPC, open loop), the "
           "final error split into what the robot can see (its odometry estimate against the plan) and what it "
           "cannot (the estimate against the truth):", "",
@@ -130,7 +129,7 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
         L.append(f"| {name} | {1e3 * v['final_position_error_m']:.1f} | {1e3 * v['estimate_to_plan_m']:.1f} | "
                  f"{1e3 * v['odometry_drift_m']:.1f} | {v['peak_wheel_slip_rad']:.2f} |")
     L += ["", "The driven wheels slip against the floor (true wheel angle against the odometer's estimate of it) "
-          "while the unpowered odometers keep measuring the frame: with the odometers on the axle line the drift "
-          "stays small and the final error is the wheel laws' tracking error, visible to the robot; with the "
-          "model's odometers the drift from their sideways drag adds an error the robot cannot see.", ""]
+          "while the unpowered odometers keep measuring the frame: with the default encoder model the drift "
+          "stays small and the final error is the wheel laws' tracking error, visible to the robot; read from the "
+          "simulated hinges, the drift of the turns adds an error the robot cannot see.", ""]
     return L, jsonable({"table": table, "slip": {k: v for k, (_, v) in slips.items()}, "figure": f"figures/{f}"})

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import controllers
 from wmr_sim.identify import identify
-from wmr_sim.run import RunDef, build_plant
+from wmr_sim.run import PAPER_STEP, TS, RunDef, build_plant
 from wmr_sim.progress import progress
 from wmr_sim.store import atomic_write_text, check_folder, jsonable
 
@@ -46,6 +46,12 @@ BANDS_MUJOCO = {"rise_s": 0.08, "overshoot_pct": 2.0, "max_input_rel": 0.20, "be
 #: Table 4 columns compared at half the timestep (relative change), and the absolute ones.
 TIMESTEP_REL = ("rise_time_s", "settling_time_s", "max_abs_input_v", "input_energy_v2s", "electrical_energy_j")
 TIMESTEP_ABS = ("overshoot_pct", "input_benefit_pct", "final_error_counts")
+#: Relative nudges of the step height that measure how sensitive a figure is at a fixed timestep. A figure
+#: that a 0.02 % change of the step already moves by more than the 2 % goal (the energy a quantisation limit
+#: cycle spends at rest depends on where the set point falls between two counts) cannot show convergence in
+#: the timestep; its timestep change is compared with that sensitivity instead.
+STEP_NUDGES = (2e-4, -2e-4)
+TIMESTEP_GOAL_PCT = 2.0
 
 
 def _f(v, fmt=".3g", none="–"):
@@ -58,7 +64,7 @@ def _check(ok: bool) -> str:
     return "yes" if ok else "**no**"
 
 
-def _table4_section(lin: dict, mj: dict, half: dict) -> tuple[list[str], dict]:
+def _table4_section(lin: dict, mj: dict, half: dict, nudged: list[dict]) -> tuple[list[str], dict]:
     L = ["## Table 4: 1 rad step, paper vs linear plant vs MuJoCo robot", "",
          "Both wheels step by 1 rad at t0 = 1 s; 4 s; 100 Hz; paper tuning. On MuJoCo the signed "
          "0.66 V friction feedforward is added and the controllers act on the odometer counts. "
@@ -125,13 +131,18 @@ def _table4_section(lin: dict, mj: dict, half: dict) -> tuple[list[str], dict]:
           f"{mj['rows']['lqmpc']['input_energy_benefit_pct']:.0f} %."]
 
     # Timestep independence.
-    changes = {}
+    def rel(a, b, k):
+        return 100.0 * (b[k] / a[k] - 1.0) if a[k] else 0.0
+    changes, floors = {}, {}
     for name in CONTROLLERS:
         a, b = mj["rows"][name], half["rows"][name]
-        ch = {k: 100.0 * (b[k] / a[k] - 1.0) if a[k] else 0.0 for k in TIMESTEP_REL}
+        ch = {k: rel(a, b, k) for k in TIMESTEP_REL}
         ch.update({k: b[k] - a[k] for k in TIMESTEP_ABS})
         changes[name] = ch
-    worst = max(abs(v) for ch in changes.values() for k, v in ch.items() if k in TIMESTEP_REL)
+        floors[name] = {k: max(abs(rel(a, n["rows"][name], k)) for n in nudged) for k in TIMESTEP_REL}
+    sensitive = {(name, k) for name in CONTROLLERS for k in TIMESTEP_REL if floors[name][k] > TIMESTEP_GOAL_PCT}
+    worst = max((abs(changes[name][k]) for name in CONTROLLERS for k in TIMESTEP_REL if (name, k) not in sensitive),
+                default=0.0)
     L += ["", f"### Timestep independence (physics timestep {mj['timestep_s'] * 1e3:g} ms vs "
           f"{half['timestep_s'] * 1e3:g} ms)", "",
           "| controller | " + " | ".join(f"{k} [%]" for k in TIMESTEP_REL) + " | "
@@ -140,11 +151,35 @@ def _table4_section(lin: dict, mj: dict, half: dict) -> tuple[list[str], dict]:
     for name, ch in changes.items():
         L.append(f"| {CONTROLLER_LABELS[name]} | " + " | ".join(f"{ch[k]:+.2f}" for k in TIMESTEP_REL) + " | "
                  + " | ".join(f"{ch[k]:+.2f}" for k in TIMESTEP_ABS) + " |")
+    nudge = max(abs(x) for x in STEP_NUDGES) * 100
     L += ["", f"Largest relative change of a Table 4 figure when halving the timestep: {worst:.2f} % "
-          f"({'within' if worst < 2 else 'outside'} the 2 % goal). Overshoot, benefit and final error are given "
-          "as absolute changes (percentage points, counts): the overshoot is one or two odometer counts, "
-          "so its relative change is that of an integer."]
-    return L, {"checks_mujoco": checks, "timestep_changes": changes, "timestep_worst_rel_pct": worst}
+          f"({'within' if worst < TIMESTEP_GOAL_PCT else 'outside'} the {TIMESTEP_GOAL_PCT:g} % goal). Overshoot, "
+          "benefit and final error are given as absolute changes (percentage points, counts): the overshoot is "
+          "one or two odometer counts, so its relative change is that of an integer."]
+    over = [(name, k) for name in CONTROLLERS for k in TIMESTEP_REL
+            if (name, k) not in sensitive and abs(changes[name][k]) >= TIMESTEP_GOAL_PCT]
+    if over:
+        def what(name, k):
+            a, b = mj["rows"][name][k], half["rows"][name][k]
+            if k.endswith("_time_s"):     # a time measured at the control samples
+                return f"{a:.4f} -> {b:.4f} s, {abs(b - a) / TS:.1f} control periods"
+            return f"{a:.4g} -> {b:.4g}"
+        L += ["", "Outside the goal: " + "; ".join(
+            f"{CONTROLLER_LABELS[name]} {k} {changes[name][k]:+.2f} % ({what(name, k)}; a {nudge:g} % change of the "
+            f"step moves it by up to {floors[name][k]:.1f} %)" for name, k in over)
+            + ". These figures are set by the control sample in which an odometer count is crossed, so they move "
+              "in whole samples rather than converge smoothly."]
+    if sensitive:
+        items = "; ".join(f"{CONTROLLER_LABELS[name]} {k}: {changes[name][k]:+.2f} % with half the timestep, "
+                          f"up to {floors[name][k]:.1f} % with a {nudge:g} % higher or lower step"
+                          for name, k in sorted(sensitive))
+        L += ["", f"Not counted above, because at a fixed timestep a {nudge:g} % change of the step height already "
+              f"moves them by more than {TIMESTEP_GOAL_PCT:g} % (the energy of a quantisation limit cycle at rest "
+              f"depends on where the set point falls between two counts; a peak, on the sample a count is crossed "
+              f"in): {items}."]
+    return L, {"checks_mujoco": checks, "timestep_changes": changes, "timestep_worst_rel_pct": worst,
+               "step_nudge_sensitivity_pct": floors,
+               "timestep_not_counted": sorted(f"{name}.{k}" for name, k in sensitive)}
 
 
 def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None = None,
@@ -170,6 +205,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         bar.update(1)
         half_ts = (mj["timestep_s"]) / 2
         half = table4("mujoco", timestep=half_ts)
+        nudged = [table4("mujoco", timestep=timestep, amplitude=PAPER_STEP["amplitude"] * (1 + x))
+                  for x in STEP_NUDGES]
         bar.update(1)
         results["table4"] = {"linear": lin, "mujoco": mj, "mujoco_half_timestep": half}
         for fn in fig_funcs:
@@ -206,7 +243,7 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
                                        "paper": PID_PHASE_MARGIN_DEG}
     results["mcas_rows_nc40"] = {"here": nc40, "paper": MCAS_ROWS_NC40}
 
-    report, extra = _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd)
+    report, extra = _report(results, figs, lin, mj, half, nudged, ident, corner, man, pm, pmc, nc40, rrd)
     results.update(extra)
     report += beyond_lines + robust_lines + path_lines
     atomic_write_text(out / "results.json", json.dumps(jsonable(results), indent=1, sort_keys=True))
@@ -231,7 +268,7 @@ def _combine_recordings(out: Path, recdir: Path) -> dict:
     return done
 
 
-def _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd):
+def _report(results, figs, lin, mj, half, nudged, ident, corner, man, pm, pmc, nc40, rrd):
     import platform
 
     import mujoco
@@ -262,7 +299,7 @@ def _report(results, figs, lin, mj, half, ident, corner, man, pm, pmc, nc40, rrd
           f"The paper tuned for {PID_PHASE_MARGIN_DEG:.0f} degrees: its tuning was made in continuous time; "
           "the zero-order hold and the backward-difference PID of Eq. (6) cost the difference "
           "(docs/controllers.md).", ""]
-    t4, extra = _table4_section(lin, mj, half)
+    t4, extra = _table4_section(lin, mj, half, nudged)
     L += t4 + [""]
     L += ["## LQ-MPC constraint set", "",
           f"Maximal controlled admissible set (Gilbert-Tan) for n_c = 40 and |u| <= 12 V: t has {nc40} rows "

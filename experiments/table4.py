@@ -31,16 +31,20 @@ CONTROLLERS = ("pid", "gpc", "lqmpc")
 STEP_COLUMNS = STEP_METRICS
 
 
-def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS) -> dict[str, RunDef]:
-    """Table 4 as run definitions: each controller (its default tuning) on the paper's step."""
+def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS,
+         amplitude: float | None = None) -> dict[str, RunDef]:
+    """Table 4 as run definitions: each controller (its default tuning) on the paper's step
+    (``amplitude`` [rad]: another step height, e.g. to measure how sensitive a figure is)."""
     keys = {"plant.kind": plant}
     if plant == "mujoco" and timestep is not None:
         keys["plant.timestep"] = timestep
+    if amplitude is not None:
+        keys["setpoint.amplitude"] = amplitude
     return {name: RunDef.from_keys({"controller": name, **keys}, where="table4") for name in names}
 
 
 def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False,
-           names: tuple[str, ...] = CONTROLLERS) -> dict:
+           names: tuple[str, ...] = CONTROLLERS, amplitude: float | None = None) -> dict:
     """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
 
     ``names`` are the controllers (their default tuning: the paper's for the
@@ -56,8 +60,8 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         raise ConfigError(f"plant: expected 'linear' or 'mujoco', got {plant!r}")
     t0 = PAPER_STEP["t0"]
     rows, traces, params = {}, {}, {}
-    defs = runs(plant, timestep, names)
-    lin_defs = runs("linear", None, names) if plant == "mujoco" else defs
+    defs = runs(plant, timestep, names, amplitude)
+    lin_defs = runs("linear", None, names, amplitude) if plant == "mujoco" else defs
     lin = build_plant(lin_defs[names[0]])
     mj = build_plant(defs[names[0]]) if plant == "mujoco" else None
     for name in names:
@@ -89,8 +93,8 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         "plant": plant,
         "timestep_s": (mj.timestep if mj is not None else lin.timestep),
         "count_rad": (mj.count_rad if mj is not None else None),
-        "setpoint": {"kind": "step", "amplitude_rad": PAPER_STEP["amplitude"], "t0_s": t0,
-                     "duration_s": PAPER_STEP["duration"], "ts_s": TS},
+        "setpoint": {"kind": "step", "amplitude_rad": PAPER_STEP["amplitude"] if amplitude is None else amplitude,
+                     "t0_s": t0, "duration_s": PAPER_STEP["duration"], "ts_s": TS},
         "conventions": {"rise": "10-90 % of the step, interpolated crossings",
                         "settling": "5 % band, measured from the 10 % crossing (reproduces the paper)",
                         "max_input": "max |u| of the controller output (friction feedforward excluded)",

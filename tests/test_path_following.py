@@ -35,14 +35,26 @@ def _path(controller="gpc", path="circle", feedback="none", **keys):
     return tr, trace_metrics(tr, rd)
 
 
-def test_odometry_matches_the_true_pose_when_the_odometers_do_not_scrub():
-    """Odometers on the axle line (model.odometer_x = 0): a lap of the 0.5 m circle without slip, the estimate
-    within 1 mm and 0.1 degree of the truth. The shipped robot's odometers trail 70 mm behind the axle: turning
-    drags them sideways, and the estimate drifts by ~20 mm a lap (the next test says why)."""
-    _, m = _path(**{"model.odometer_x": 0.0})
-    assert m["odometry_drift_m"] < 1e-3 and abs(m["odometry_heading_drift_deg"]) < 0.1, m
+def test_odometry_matches_the_true_pose_over_a_lap_of_a_circle():
+    """A lap of the 0.5 m circle without slip: the estimate from the counts within 1 mm and 0.1 degree of the
+    true pose (the dead reckoning itself is checked on a hand circle above). Read from the simulated wheels'
+    hinges (odometer.sensor = hinge) instead, it drifts by ~20 mm a lap (the next test says why)."""
     _, m = _path()
-    assert m["odometry_drift_m"] > 5e-3                 # the scrub of the shipped geometry, made visible
+    assert m["odometry_drift_m"] < 1e-3 and abs(m["odometry_heading_drift_deg"]) < 0.1, m
+    _, m = _path(**{"odometer.sensor": "hinge"})
+    assert 0.010 < m["odometry_drift_m"] < 0.030, m     # MuJoCo's sliding contact, made visible (~20 mm)
+
+
+def test_rolling_encoders_count_the_ground_travel_in_pulses():
+    """The default encoder model on a straight run (the paper's 1 rad PID step, 12 V start): at rest the count
+    is the frame's travel over the pulse length, 0.082 mm (paper section 2), to within one count; during the
+    run it stays within 2 counts of the simulated wheels' hinges (odometer.sensor = hinge)."""
+    rd = RunDef.from_keys({"controller": "pid"})
+    tr = simulate(rd)
+    travel = tr.pose[-1, 0] - tr.pose[0, 0]
+    assert abs(tr.counts[-1, 0] - travel / 0.082e-3) <= 1.0, (tr.counts[-1], travel / 0.082e-3)
+    hinge = simulate(RunDef.from_keys({"controller": "pid", "odometer.sensor": "hinge"}))
+    assert np.max(np.abs(tr.counts - hinge.counts)) <= 2
 
 
 def _odometer_contacts(keys):
@@ -78,11 +90,12 @@ def _odometer_contacts(keys):
 
 
 def test_trailing_odometers_over_count_because_the_sliding_contact_sinks():
-    """Why trailing odometers drift: in a turn the odometer 70 mm behind the axle is dragged sideways, and
+    """Why the hinge sensor drifts: in a turn the odometer 70 mm behind the axle is dragged sideways, and
     MuJoCo's sliding (elliptic-cone) contact sinks far deeper into the floor than a rolling one at the same
     2 N load. MuJoCo puts the contact point in the middle of the penetration, so the wheel rolls on a radius
     r - depth/2 and, by hand geometry, over-counts by depth / (2 r - depth). The over-count measured from the
-    hinge rate against the frame's own speed matches that prediction; on the axle line nothing sinks."""
+    hinge rate against the frame's own speed matches that prediction; on the axle line nothing sinks. (The
+    default encoder model, odometer.sensor = rolling, reads the wheel's rolling instead of this hinge.)"""
     depth, over, r = _odometer_contacts({})
     depth0, over0, _ = _odometer_contacts({"model.odometer_x": 0.0})
     assert depth > 10 * depth0, (depth, depth0)                  # measured ~0.3 mm against 13 um
@@ -123,17 +136,17 @@ OPEN_LOOP_BEFORE = {"pid": (0.0126, 0.0046), "gpc": (0.0153, 0.0051), "lqmpc": (
 
 @pytest.mark.parametrize("law", ["pid", "gpc", "lqmpc"])
 def test_odometry_feedback_halves_the_cross_track_error(law):
-    """On the robot whose odometers do not scrub, Kanayama's law on the odometry estimate keeps the cross-track
-    RMS (true pose) under half of the open-loop figures before this work on the figure-eight and the rounded
-    square, and below this robot's own open loop; final position error under 10 mm on the square."""
-    keys = {"model.odometer_x": 0.0}
+    """On the model robot, Kanayama's law on the odometry estimate keeps the cross-track RMS (true pose) under
+    half of the open-loop figures before this work on the figure-eight and the rounded square, within 1 mm of
+    the same law on the true pose (the estimate is that good), and the final position error under 10 mm on the
+    square."""
     for i, path in enumerate(("eight", "square")):
-        _, open_ = _path(law, path, "none", **keys)
-        _, fb = _path(law, path, "odometry", **keys)
+        _, fb = _path(law, path, "odometry")
+        _, truth = _path(law, path, "truth")
         assert fb["cross_track_rms_m"] <= 0.5 * OPEN_LOOP_BEFORE[law][i], (law, path, fb["cross_track_rms_m"])
-        assert fb["cross_track_rms_m"] < open_["cross_track_rms_m"], (law, path)
+        assert abs(fb["cross_track_rms_m"] - truth["cross_track_rms_m"]) < 1e-3, (law, path)
         if path == "square":
-            assert fb["final_position_error_m"] < 0.010
+            assert fb["final_position_error_m"] < 0.010, (law, fb["final_position_error_m"])
 
 
 def test_kanayama_offsets_by_hand():
@@ -195,7 +208,7 @@ def test_path_following_section(tmp_path):
     from experiments.pathfollow import LAWS, pathfollow_section
     lines, res = pathfollow_section(tmp_path)
     t = res["table"]
-    assert set(t) == {"model", "axle odometers"}
+    assert set(t) == {"model", "hinge sensor"}
     for robot in t.values():
         for path in ("eight", "square"):
             assert set(robot[path]) == set(LAWS)

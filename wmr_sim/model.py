@@ -80,6 +80,7 @@ class RobotIndex:
     wheel_qpos: np.ndarray      # qpos address of each wheel hinge
     wheel_dof: np.ndarray       # dof address of each wheel hinge
     odo_qpos: np.ndarray        # qpos address of each odometer hinge
+    odo_body: np.ndarray        # body id of each odometer wheel
     actuator: np.ndarray        # actuator id of each wheel motor
     root_qpos: int              # qpos address of the frame's free joint (x y z qw qx qy qz)
     root_dof: int
@@ -118,6 +119,7 @@ def index(m: mujoco.MjModel, source: str = "model") -> RobotIndex:
         wheel_qpos=np.array([m.jnt_qposadr[j] for j in wheels]),
         wheel_dof=np.array([m.jnt_dofadr[j] for j in wheels]),
         odo_qpos=np.array([m.jnt_qposadr[j] for j in odos]),
+        odo_body=np.array([lo, ro]),
         actuator=np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{w}_wheel_motor") for w in WHEELS]),
         root_qpos=int(m.jnt_qposadr[root]),
         root_dof=int(m.jnt_dofadr[root]),

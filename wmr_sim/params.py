@@ -98,11 +98,22 @@ class OdometerParams:
         Ground distance per pulse [m] (0.082 mm); paper section 2.
     noise_std_counts : float
         Standard deviation of additive measurement noise [counts] (0: none); beyond the paper.
+    sensor : {"rolling", "hinge"}
+        What the MuJoCo robot's encoder reads. ``"rolling"`` (default): the odometer wheel rolling
+        without slip on the floor, as its spring bracket is built to make it (paper section 2): its
+        angle relative to the frame is the ground travel of its centre along the frame's heading over
+        its radius, less the frame's pitch. ``"hinge"``: the simulated wheel's own hinge angle, whose
+        contact over-counts about 1 % whenever a turn drags the trailing wheel sideways (a MuJoCo
+        soft-contact artefact, robot_mjcf/README.md "Odometer position"). Beyond the paper.
     """
+
+    #: Values of :attr:`sensor`.
+    SENSORS = ("rolling", "hinge")
 
     counts_per_rev: int = 1440
     pulse_length: float = 0.082e-3
     noise_std_counts: float = 0.0
+    sensor: str = "rolling"
 
     @property
     def radius(self) -> float:

@@ -224,6 +224,10 @@ class LinearPlant(Plant):
 class MujocoPlant(Plant):
     """The 8-body MuJoCo robot with DC-motor actuation and quantised odometers.
 
+    The encoders read the odometer wheels rolling on the floor (``params.odometer.sensor``
+    ``"rolling"``, default) or the simulated wheels' hinges (``"hinge"``); see
+    :class:`~wmr_sim.params.OdometerParams` and robot_mjcf/README.md, "Odometer position".
+
     Parameters
     ----------
     params : RobotParams
@@ -292,6 +296,13 @@ class MujocoPlant(Plant):
         self._wq = [int(a) for a in ix.wheel_qpos]
         self._wd = [int(a) for a in ix.wheel_dof]
         self._oq = [int(a) for a in ix.odo_qpos]
+        if odo.sensor not in odo.SENSORS:
+            raise ConfigError(f"odometer.sensor: expected one of {', '.join(odo.SENSORS)}, got {odo.sensor!r}")
+        self._rolling = odo.sensor == "rolling"
+        self._ob = [int(b) for b in ix.odo_body]
+        self._fb = int(ix.frame_body)
+        self._r_odo = float(odo.radius)     # ground travel per radian: 1440 pulses of 0.082 mm (section 2)
+        self._roll = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]    # rolling sensor state, see _rolling_angles
         self._rq = ix.root_qpos
         self._act = [int(a) for a in ix.actuator]
         # Settle once on the contacts with zero voltage; that state is the reset state.
@@ -332,6 +343,8 @@ class MujocoPlant(Plant):
         self._u = [0.0, 0.0]
         self._energy = [0.0, 0.0]
         self._odo0 = [float(d.qpos[a]) for a in self._oq]
+        self._odo_angle = [0.0, 0.0]
+        self._rolling_reset()
         self._wheel0 = [float(d.qpos[a]) for a in self._wq]
 
     def set_voltage(self, left: float, right: float) -> None:
@@ -370,8 +383,13 @@ class MujocoPlant(Plant):
         qpos, qvel = d.qpos, d.qvel
         noise = self._noise
         mot = self.params.motor
+        if self._rolling:
+            self._rolling_angles()
         for j in (0, 1):
-            a = (qpos[self._oq[j]] - self._odo0[j]) / self._rad_per_count
+            if self._rolling:
+                a = self._odo_angle[j] / self._rad_per_count
+            else:
+                a = (qpos[self._oq[j]] - self._odo0[j]) / self._rad_per_count
             if noise:
                 a += self._rng.normal(0.0, noise)
             c = math.floor(a + 0.5)
@@ -402,6 +420,48 @@ class MujocoPlant(Plant):
         out.body_quat[k] = self.data.xquat
 
     # -- helpers ---------------------------------------------------------------------------
+    def _frame_axes(self) -> tuple[float, float, float]:
+        """Unit heading (hx, hy) of the frame's x axis on the floor, and its pitch [rad] about its y axis."""
+        R = self.data.xmat[self._fb]
+        c = math.hypot(R[0], R[3])
+        return R[0] / c, R[3] / c, math.atan2(-R[6], c)
+
+    def _rolling_reset(self) -> None:
+        mujoco.mj_kinematics(self.model, self.data)     # body poses of the reset state (positions only)
+        xp = self.data.xpos
+        hx, hy, pitch = self._frame_axes()
+        (lx, ly), (rx, ry) = xp[self._ob[0], :2], xp[self._ob[1], :2]
+        self._roll[:] = [float(lx), float(ly), float(rx), float(ry), hx, hy, pitch, 0.0]
+
+    def _rolling_angles(self) -> None:
+        """Odometer angles of the ``"rolling"`` sensor, advanced from the last sample to now.
+
+        A wheel of radius r rolling without slip on the floor turns, in space, by the ground travel of its
+        centre along its rolling direction over r, whatever it slides sideways; its encoder reads that
+        turn relative to the bracket, i.e. less the frame's own rotation about the same (y) axis, its
+        pitch. With the hinge's convention (axis +y: forward travel turns it positively),
+        Delta angle = ds / r - Delta pitch, r the radius of 1440 pulses of 0.082 mm. ds is the
+        centre's displacement projected on the mean of the two samples' headings: for a steady turn the
+        chord of an arc is parallel to the heading at its middle, so the sample-rate integration errs by
+        (Delta psi)^2 / 24 of the travel (3e-7 for 100 Hz at 0.5 rad/s).
+        """
+        st = self._roll
+        # mj_step leaves the body poses of the step's start (one physics step behind qpos): recompute them
+        # from qpos (positions only; the next mj_step recomputes everything itself, so the run is unchanged).
+        mujoco.mj_kinematics(self.model, self.data)
+        xp = self.data.xpos
+        hx, hy, pitch = self._frame_axes()
+        mx, my = hx + st[4], hy + st[5]
+        n = math.hypot(mx, my)
+        mx, my = mx / n, my / n
+        dpitch = pitch - st[6]
+        for j in (0, 1):
+            x, y = xp[self._ob[j], 0], xp[self._ob[j], 1]
+            ds = (x - st[2 * j]) * mx + (y - st[2 * j + 1]) * my
+            self._odo_angle[j] += ds / self._r_odo - dpitch
+            st[2 * j], st[2 * j + 1] = x, y
+        st[4], st[5], st[6] = hx, hy, pitch
+
     def _check(self, where: str) -> None:
         """Raise :class:`SimulationDiverged` if MuJoCo raised any warning or the state is not finite."""
         d = self.data
@@ -412,4 +472,3 @@ class MujocoPlant(Plant):
             msg = f" ({self._messages[-1]})" if self._messages else ""
             raise SimulationDiverged(f"MuJoCo simulation diverged at {where}: "
                                      f"{info or 'non-finite state'}{msg}; try a smaller timestep or check the model")
-

@@ -130,6 +130,11 @@ def _robot_params() -> dict[str, Param]:
         obj = getattr(DEFAULT, group)
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
+            if isinstance(v, str):      # a choice: its values in the class's upper-case plural (SENSORS)
+                out[f"{group}.{f.name}"] = Param(f"{group}.{f.name}", "choice", v, group="robot",
+                                                choices=tuple(getattr(type(obj), f.name.upper() + "S")),
+                                                doc=f"RobotParams.{group}.{f.name} (wmr_sim.params)")
+                continue
             kind = "bool" if isinstance(v, bool) else "int" if isinstance(v, int) else "real"
             out[f"{group}.{f.name}"] = Param(f"{group}.{f.name}", kind, v, group="robot",
                                             doc=f"RobotParams.{group}.{f.name} (wmr_sim.params)",
