@@ -31,7 +31,7 @@ from wmr_sim.sweep.runner import run_rows  # noqa: E402
 from .figures import _save, _style  # noqa: E402
 from .paper import CONTROLLER_LABELS  # noqa: E402
 
-__all__ = ["spec", "SLIP", "pathfollow_section"]
+__all__ = ["spec", "SLIP", "pathfollow_section", "sideways_travel"]
 
 LAWS = ("pid", "gpc", "lqmpc")
 #: The two encoder models: the default (rolling) and the simulated wheel's hinge.
@@ -46,6 +46,16 @@ def spec() -> dict:
             "base": {"setpoint": {"kind": "path", "t0": 0.5}},
             "grid": {"controller": list(LAWS), "setpoint": {"path": ["eight", "square"]},
                      "pose": {"feedback": ["none", "odometry", "truth"]}, "odometer": {"sensor": ["rolling", "hinge"]}}}
+
+
+def sideways_travel(pose) -> float:
+    """Total sideways travel [m] of the frame's origin (the axle's centre): the sum over samples of |the
+    displacement across the mean heading|, i.e. what the non-holonomic assumption of dead reckoning neglects."""
+    p = np.asarray(pose, dtype=float)
+    dx, dy = np.diff(p[:, 0]), np.diff(p[:, 1])
+    step = np.angle(np.exp(1j * np.diff(p[:, 2])))         # heading change per sample, across the +-pi cut
+    psi = p[:-1, 2] + 0.5 * step
+    return float(np.sum(np.abs(-np.sin(psi) * dx + np.cos(psi) * dy)))
 
 
 def _xy_figure(figdir: Path, traces: dict, slip) -> str:
@@ -87,6 +97,8 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
         slips[name] = (tr, {"final_position_error_m": m["final_position_error_m"],
                             "estimate_to_plan_m": float(math.hypot(*(tr.pose_est[-1, :2] - tr.plan.pose[-1, :2]))),
                             "odometry_drift_m": m["odometry_drift_m"],
+                            "odometry_heading_drift_deg": m["odometry_heading_drift_deg"],
+                            "sideways_skid_m": sideways_travel(tr.pose),
                             "peak_wheel_slip_rad": max(m["peak_slip_rad_left"], m["peak_slip_rad_right"])})
     slip = slips["model"][0]
     f = _xy_figure(figdir, traces, slip)
@@ -123,13 +135,21 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
           "Slip (tyre friction 0.15, rim acceleration up to 3 m/s², rim speed 0.5 m/s, GPC, open loop), the "
           "final error split into what the robot can see (its odometry estimate against the plan) and what it "
           "cannot (the estimate against the truth):", "",
-          "| robot | final error [mm] | estimate vs plan [mm] | odometry drift [mm] | peak wheel slip [rad] |",
-          "|---|---|---|---|---|"]
+          "| robot | final error [mm] | estimate vs plan [mm] | odometry drift [mm] | heading drift [deg] | "
+          "sideways skid [mm] | peak wheel slip [rad] |",
+          "|---|---|---|---|---|---|---|"]
     for name, (_, v) in slips.items():
         L.append(f"| {name} | {1e3 * v['final_position_error_m']:.1f} | {1e3 * v['estimate_to_plan_m']:.1f} | "
-                 f"{1e3 * v['odometry_drift_m']:.1f} | {v['peak_wheel_slip_rad']:.2f} |")
+                 f"{1e3 * v['odometry_drift_m']:.1f} | {v['odometry_heading_drift_deg']:+.3f} | "
+                 f"{1e3 * v['sideways_skid_m']:.0f} | {v['peak_wheel_slip_rad']:.2f} |")
+    sm = slips["model"][1]
     L += ["", "The driven wheels slip against the floor (true wheel angle against the odometer's estimate of it) "
-          "while the unpowered odometers keep measuring the frame: with the default encoder model the drift "
-          "stays small and the final error is the wheel laws' tracking error, visible to the robot; read from the "
-          "simulated hinges, the drift of the turns adds an error the robot cannot see.", ""]
+          "while the unpowered odometers keep measuring the frame, so the heading estimate stays within "
+          f"{abs(sm['odometry_heading_drift_deg']):.3f} deg of the truth. What drift is left "
+          f"({1e3 * sm['odometry_drift_m']:.1f} mm) is the frame skidding sideways on the slippery floor "
+          f"({1e3 * sm['sideways_skid_m']:.0f} mm of sideways travel of the axle's centre over the path, back and "
+          "forth): dead reckoning assumes the axle does not move sideways, and two odometers on the wheel line "
+          "cannot see it. The rest of the final error is the wheel laws' tracking error, which the robot sees "
+          "(estimate against plan); read from the simulated hinges, the drift of the turns adds an error it "
+          "cannot see.", ""]
     return L, jsonable({"table": table, "slip": {k: v for k, (_, v) in slips.items()}, "figure": f"figures/{f}"})

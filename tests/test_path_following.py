@@ -149,6 +149,17 @@ def test_odometry_feedback_halves_the_cross_track_error(law):
             assert fb["final_position_error_m"] < 0.010, (law, fb["final_position_error_m"])
 
 
+def test_sideways_travel_by_hand():
+    """Driving straight ahead skids nothing; sliding 1 cm across the heading at each of 10 samples skids 10 cm."""
+    from experiments.pathfollow import sideways_travel
+    s = np.linspace(0.0, 1.0, 11)
+    ahead = np.column_stack([s * math.cos(2.0), s * math.sin(2.0), np.full(11, 2.0)])
+    assert sideways_travel(ahead) == pytest.approx(0.0, abs=1e-12)
+    across = 2.0 + math.pi / 2
+    side = np.column_stack([0.1 * s * math.cos(across), 0.1 * s * math.sin(across), np.full(11, 2.0)])
+    assert sideways_travel(side) == pytest.approx(0.1, rel=1e-9)
+
+
 def test_kanayama_offsets_by_hand():
     """One sample of the law: robot 1 cm to the right of the reference on a straight line at 0.2 m/s."""
     from types import SimpleNamespace
@@ -218,3 +229,10 @@ def test_path_following_section(tmp_path):
     assert t["model"]["eight"]["gpc"]["truth"]["cross_track_rms_m"] == m["cross_track_rms_m"]
     assert (tmp_path / "figures" / "pathfollow_xy.png").stat().st_size > 10_000
     assert "## Path following with pose feedback" in "\n".join(lines)
+
+
+def test_an_unknown_encoder_model_is_one_line(capsys):
+    from experiments.cli import main
+    assert main(["run", "--set", "odometer.sensor=wheel"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in ("odometer.sensor", "rolling", "hinge", "wheel")), err
