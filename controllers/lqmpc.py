@@ -43,7 +43,6 @@ from __future__ import annotations
 import functools
 import math
 
-import control as ct
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 from scipy.optimize import linprog
@@ -230,6 +229,7 @@ def lqmpc_design(model: DiscreteModel, r: float, nc: int, na: int) -> dict:
 
 
 def _design(A, B, C, r, nc, na):
+    import control as ct   # lazily: python-control takes ~1 s to import
     n = A.shape[0]
     Q = C.T @ C                                                            # Q = C' C (section 6.2)
     K, P, _ = ct.dlqr(A, B, Q, np.array([[r]]))                            # LQR: u = -K x (Eq. 27)

@@ -52,7 +52,6 @@ from __future__ import annotations
 import functools
 import math
 
-import control as ct
 import numpy as np
 from scipy.linalg import block_diag, solve_discrete_are, solve_discrete_lyapunov
 
@@ -229,6 +228,7 @@ def lqmpc_mimo_design(A, B, C, Kxr, Kur, r: float, wh: float, nc: int, na: int) 
 
 
 def _design(A, B, C, Kxr, Kur, r, wh, nc, na):
+    import control as ct   # lazily: python-control takes ~1 s to import
     n, m = B.shape
     Qy = heading_weight_matrix(wh)
     Q = C.T @ Qy @ C                                                       # Q = C' Q_y C

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import control as ct
 import numpy as np
 
 from .base import Controller, saturate
@@ -126,6 +125,7 @@ def pid_tf(kp: float = PID_DEFAULTS["kp"], tau_i: float = PID_DEFAULTS["tau_i"],
     Continuous (``ts=None``): :math:`C(s) = K_p (1 + \frac{1}{\tau_i s} + \frac{\tau_d s}{1 + \tau_d s / N})`,
     the analogue form the discrete law approximates.
     """
+    import control as ct   # lazily: python-control takes ~1 s to import
     if ts is None:
         s = ct.tf([1.0, 0.0], [1.0])
         return kp * (1 + 1 / (tau_i * s) + tau_d * s / (1 + tau_d / n * s))
@@ -157,6 +157,7 @@ def pid_phase_margin(model: DiscreteModel | None = None, continuous: bool = Fals
     dict
         ``pm_deg, wc_rad_s, gm_db`` (``gm_db`` is inf if the phase never crosses -180 deg).
     """
+    import control as ct   # lazily: python-control takes ~1 s to import
     t = {**{k: PID_DEFAULTS[k] for k in ("kp", "tau_i", "tau_d", "n")}, **tuning}
     if continuous:
         L = pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], None) * black_box_tf()
@@ -174,6 +175,7 @@ def nichols_chart(path, model: DiscreteModel | None = None, **tuning):
     drawn, with their phase margins in the legend. Uses the matplotlib Agg
     backend; returns ``path``.
     """
+    import control as ct   # lazily: python-control takes ~1 s to import
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

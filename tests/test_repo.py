@@ -27,3 +27,13 @@ def test_generated_files_are_ignored():
     ignore = (ROOT / ".gitignore").read_text().split()
     for pattern in ("MUJOCO_LOG.TXT", "*.rrd", "out/", ".venv/", "__pycache__/"):
         assert pattern in ignore
+
+
+def test_the_command_line_starts_without_python_control():
+    """`wmr-sim --help`, a usage error or a spec error answer before python-control (about a second of imports)
+    is loaded: the laws import it when a controller is designed. Checked structurally, in a fresh interpreter."""
+    import subprocess
+    import sys
+    code = "import sys, experiments.cli; print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"
