@@ -64,6 +64,7 @@ from wmr_sim import paths, setpoints  # noqa: E402
 from wmr_sim.loop import Trace  # noqa: E402
 from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, parameters, simulate  # noqa: E402
 from wmr_sim.plants import MujocoPlant  # noqa: E402
+from wmr_sim.run.simulate import pose_metrics  # noqa: E402
 
 from wmr_sim.store import jsonable  # noqa: E402
 
@@ -553,21 +554,18 @@ def path_run(key: str, path_key: str, plant: MujocoPlant, record_bodies: bool = 
 
 
 def path_cte(tr: Trace, sp: paths.PathSetpoints) -> np.ndarray:
-    """Cross-track error [m] of the frame along the run, to the branch of the path being driven."""
-    # Robot pose relative to where the plant settled (tenths of a mm from the origin).
+    """Cross-track error [m] of the frame along the run (for the figure; its RMS and max are pose_metrics')."""
     return paths.cross_track_error(sp.path, (tr.pose - tr.pose[0])[:, :2], s_hint=sp.s)
 
 
 def path_metrics(tr: Trace, sp: paths.PathSetpoints) -> dict:
-    p = tr.pose - tr.pose[0]
-    psi = _heading(tr)
-    cte = path_cte(tr, sp)
+    """The run's pose metrics (:func:`wmr_sim.run.simulate.pose_metrics`, in mm) and its wheel-level figures."""
+    pm = pose_metrics(tr)
     moving = (tr.t >= sp.t_start) & (tr.t <= sp.t_end)
     err = tr.ref - tr.theta
-    fin = sp.pose[-1]
-    return {"cross_track_rms_mm": 1e3 * _rms(cte), "cross_track_max_mm": 1e3 * float(np.max(np.abs(cte))),
-            "final_position_error_mm": 1e3 * math.hypot(p[-1, 0] - fin[0], p[-1, 1] - fin[1]),
-            "final_heading_error_deg": math.degrees(float(psi[-1] - fin[2])),
+    return {"cross_track_rms_mm": 1e3 * pm["cross_track_rms_m"], "cross_track_max_mm": 1e3 * pm["cross_track_max_m"],
+            "final_position_error_mm": 1e3 * pm["final_position_error_m"],
+            "final_heading_error_deg": pm["final_heading_error_deg"],
             "wheel_tracking_rms_rad": _rms(err),
             "mean_lag_while_moving_mm": 1e3 * sp.wheel_radius * float(np.mean(err[moving])),
             "du_rms_v": _rms(np.diff(tr.u, axis=0)),
@@ -775,7 +773,8 @@ def beyond_section(out_dir: Path, rrd: bool) -> tuple[list[str], dict]:
     for pk, info in dn["paths"].items():
         L += [f"**{info['name']}**: {info['length_m']:.3f} m in {info['motion_s']:.2f} s, peak curvature "
               f"{info['max_curvature_per_m']:.1f} /m, peak rim speed {info['max_rim_speed_m_s']:.3f} m/s, peak rim "
-              f"acceleration {info['max_rim_accel_m_s2']:.2f} m/s² (the curvature-change term is not bounded).", ""]
+              f"acceleration {info['max_rim_accel_m_s2']:.2f} m/s² (bound {PATH_LIMITS['a_max']:g} m/s², the part "
+              "from curvature change included).", ""]
         L += _table(["controller", "cross-track RMS [mm]", "cross-track max [mm]", "final position error [mm]",
                      "final heading error [deg]", "wheel tracking RMS [rad]", "energy [J]", "peak voltage [V]"]
                     + (["recording"] if rrd else []),

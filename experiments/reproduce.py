@@ -204,8 +204,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         mj = table4("mujoco", timestep=timestep)
         bar.update(1)
         half_ts = (mj["timestep_s"]) / 2
-        half = table4("mujoco", timestep=half_ts)
-        nudged = [table4("mujoco", timestep=timestep, amplitude=PAPER_STEP["amplitude"] * (1 + x))
+        half = table4("mujoco", timestep=half_ts, linear=False)
+        nudged = [table4("mujoco", timestep=timestep, amplitude=PAPER_STEP["amplitude"] * (1 + x), linear=False)
                   for x in STEP_NUDGES]
         bar.update(1)
         results["table4"] = {"linear": lin, "mujoco": mj, "mujoco_half_timestep": half}

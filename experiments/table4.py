@@ -44,14 +44,15 @@ def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS
 
 
 def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False,
-           names: tuple[str, ...] = CONTROLLERS, amplitude: float | None = None) -> dict:
+           names: tuple[str, ...] = CONTROLLERS, amplitude: float | None = None, linear: bool = True) -> dict:
     """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
 
     ``names`` are the controllers (their default tuning: the paper's for the
     built-in laws), PID first (the reference of the benefits); e.g. add
     ``"lqmpc-mimo"`` for the coupled law or an outside ``"module:Class"``.
     On MuJoCo the linear plant is run too, for the RMS output difference
-    ("almost identical" responses, paper sections 4-6).
+    ("almost identical" responses, paper sections 4-6), unless ``linear`` is false (a study that reads
+    only the MuJoCo figures, e.g. at another timestep).
     """
     names = tuple(names)
     if not names or names[0] != "pid":
@@ -62,13 +63,16 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
     rows, traces, params = {}, {}, {}
     defs = runs(plant, timestep, names, amplitude)
     lin_defs = runs("linear", None, names, amplitude) if plant == "mujoco" else defs
-    lin = build_plant(lin_defs[names[0]])
     mj = build_plant(defs[names[0]]) if plant == "mujoco" else None
+    lin = build_plant(lin_defs[names[0]]) if mj is None or linear else None
     for name in names:
-        tr_lin = simulate(lin_defs[name], plant=lin)
         ctrls = build_controllers(defs[name])
         params[name] = controller_params(ctrls)
-        tr = simulate(defs[name], plant=mj, controllers=ctrls) if mj is not None else tr_lin
+        if mj is None:
+            tr = tr_lin = simulate(defs[name], plant=lin, controllers=ctrls)
+        else:
+            tr_lin = simulate(lin_defs[name], plant=lin) if lin is not None else None
+            tr = simulate(defs[name], plant=mj, controllers=ctrls)
         m = trace_metrics(tr, defs[name])
         row = {k: m[k + "_left"] for k in STEP_COLUMNS}
         row["right_wheel"] = {k: m[k + "_right"] for k in STEP_COLUMNS}
@@ -77,7 +81,8 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
             row["final_error_counts"] = m["final_error_counts_left"]
             row["max_terminal_voltage_v"] = m["peak_terminal_voltage_v_left"]
             row["electrical_energy_j"] = m["electrical_energy_j_left"]
-            row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
+            if tr_lin is not None:
+                row["rms_vs_linear_rad"] = float(np.sqrt(np.mean((tr.y[:, 0] - tr_lin.y[:, 0]) ** 2)))
             row["peak_slip_rad"] = m["peak_slip_rad_left"]
         row["paper"] = TABLE4.get(name)
         rows[name] = row

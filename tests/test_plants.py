@@ -208,3 +208,29 @@ def test_coupled_controller_interface_and_wheel_disturbance():
     with pytest.raises(ConfigError, match="disturbance"):
         run_closed_loop(MujocoPlant(), [PropController(), PropController()], np.zeros(10),
                         disturbance=np.zeros((9, 2)))
+
+
+@pytest.mark.parametrize("t", [1e-6, 0.0037, 0.01, 0.25])
+def test_linear_plant_zoh_in_closed_form_equals_the_matrix_exponential(t):
+    """The linear plant's closed-form transition of Eq. (5) against scipy's expm of the augmented [A B; 0 0]."""
+    from scipy.linalg import expm
+
+    from wmr_sim.plants import LinearPlant
+    p = LinearPlant()
+    A = np.array([[0.0, 1.0], [0.0, -1.0 / p.tau]])
+    B = np.array([[0.0], [p.K / p.tau]])
+    M = expm(np.block([[A, B], [np.zeros((1, 3))]]) * t)
+    a, b = p._zoh(t)
+    np.testing.assert_allclose(np.reshape(a, (2, 2)), M[:2, :2], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(b, M[:2, 2], rtol=1e-9, atol=1e-18)
+
+
+@pytest.mark.parametrize("sensor", ["rolling", "hinge"])
+def test_recorded_body_poses_are_those_of_the_sample(sensor):
+    """mj_step leaves the body poses one physics step behind qpos; the recorded frame position must be the one
+    of the sampled state (the free joint's qpos) whichever encoder model runs, not 1 ms old."""
+    from wmr_sim.run import RunDef, simulate
+    rd = RunDef.from_keys({"controller": "gpc", "setpoint.duration": 1.5, "odometer.sensor": sensor})
+    tr = simulate(rd, record_bodies=True)
+    frame = tr.body_names.index("frame")
+    np.testing.assert_allclose(tr.body_pos[:, frame, :2], tr.pose[:, :2], rtol=0, atol=1e-12)

@@ -503,3 +503,17 @@ def test_errors_are_wmr_sim_errors():
     assert issubclass(ExecutorError, WmrSimError)
     assert issubclass(ConfigError, WmrSimError)
     assert canonical_json({"b": 1, "a": 0.1}) == '{"a":0.1,"b":1}'
+
+
+def test_run_rows_come_back_in_the_order_of_the_runs():
+    """Reports are built from run_rows: its rows follow the runs given, not the order workers finish in."""
+    from wmr_sim.sweep import expand, parse_spec
+    from wmr_sim.sweep.runner import run_rows
+    runs = expand(parse_spec({"sweep": {"name": "order"}, "base": {"plant": {"kind": "linear"},
+                                                                    "setpoint": {"duration": 1.0}},
+                              "grid": {"controller": ["gpc", "pid", "lqmpc"], "setpoint": {"amplitude": [3.0, 1.0]}}},
+                             source="order"))
+    rows = run_rows(runs, executor="local", workers=2)
+    assert list(rows) == [r["run_id"] for r in runs]
+    assert [(row["controller"], row["setpoint.amplitude"]) for row in rows.values()] == \
+        [(r["config"]["controller"], r["config"]["setpoint.amplitude"]) for r in runs]

@@ -19,7 +19,6 @@ from typing import Callable
 
 import mujoco
 import numpy as np
-from scipy.linalg import expm
 
 from controllers.models import K_PAPER, TAU_PAPER, TS_PAPER
 
@@ -151,27 +150,22 @@ class LinearPlant(Plant):
             from .model import load_model
             wheel_radius = load_model()[1].wheel_radius
             self.count_rad = params.odometer.rad_per_count * params.odometer.radius / wheel_radius
-        A = np.array([[0.0, 1.0], [0.0, -1.0 / tau]])
-        B = np.array([[0.0], [K / tau]])
-        self._AB = np.block([[A, B], [np.zeros((1, 3))]])
         self._a, self._b = self._zoh(timestep)                          # exact ZOH
-        self._zoh_cache: dict = {}
         self.reset()
 
     def _zoh(self, t: float):
-        M = expm(self._AB * t)
-        return [float(v) for v in M[:2, :2].ravel()], [float(v) for v in M[:2, 2]]
+        """Exact zero-order-hold transition over ``t`` [s] of G(s) = K / (s (tau s + 1)), Eq. (5), in closed
+        form (state: angle, speed): with e = exp(-t / tau), x+ = [[1, tau (1 - e)], [0, e]] x
+        + [K (t - tau (1 - e)), K (1 - e)] u. Cheap enough for a different t at every sample (measured delays)."""
+        K, tau = self.K, self.tau
+        g = -math.expm1(-t / tau)                                      # 1 - e, accurate for small t / tau
+        return [1.0, tau * g, 0.0, 1.0 - g], [K * (t - tau * g), K * g]
 
     def _advance_time(self, t: float) -> None:
-        """Integrate exactly over ``t`` [s] with the held voltages (the ZOH of ``t``, cached)."""
+        """Integrate exactly over ``t`` [s] with the held voltages."""
         if t <= 0.0:
             return
-        ab = self._zoh_cache.get(t)
-        if ab is None:
-            ab = self._zoh_cache[t] = self._zoh(t)
-            if len(self._zoh_cache) > 64:           # measured delays vary: keep the cache small
-                self._zoh_cache.pop(next(iter(self._zoh_cache)))
-        (a00, a01, a10, a11), (b0, b1) = ab
+        (a00, a01, a10, a11), (b0, b1) = self._zoh(t)
         for j in (0, 1):
             q, w = self._x[j]
             u = self._u[j]
@@ -302,7 +296,7 @@ class MujocoPlant(Plant):
         self._ob = [int(b) for b in ix.odo_body]
         self._fb = int(ix.frame_body)
         self._r_odo = float(odo.radius)     # ground travel per radian: 1440 pulses of 0.082 mm (section 2)
-        self._roll = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]    # rolling sensor state, see _rolling_angles
+        self._roll = [0.0] * 7      # rolling sensor state: both centres (x, y), heading (x, y), pitch
         self._rq = ix.root_qpos
         self._act = [int(a) for a in ix.actuator]
         # Settle once on the contacts with zero voltage; that state is the reset state.
@@ -385,11 +379,11 @@ class MujocoPlant(Plant):
         mot = self.params.motor
         if self._rolling:
             self._rolling_angles()
+            angles = self._odo_angle
+        else:
+            angles = (qpos[self._oq[0]] - self._odo0[0], qpos[self._oq[1]] - self._odo0[1])
         for j in (0, 1):
-            if self._rolling:
-                a = self._odo_angle[j] / self._rad_per_count
-            else:
-                a = (qpos[self._oq[j]] - self._odo0[j]) / self._rad_per_count
+            a = angles[j] / self._rad_per_count
             if noise:
                 a += self._rng.normal(0.0, noise)
             c = math.floor(a + 0.5)
@@ -416,22 +410,24 @@ class MujocoPlant(Plant):
         return tuple(m.body(i).name for i in range(m.nbody))
 
     def sample_bodies(self, out: Sample, k: int) -> None:
+        if not self._rolling:       # the rolling sensor already brought the body poses up to qpos
+            mujoco.mj_kinematics(self.model, self.data)
         out.body_pos[k] = self.data.xpos
         out.body_quat[k] = self.data.xquat
 
     # -- helpers ---------------------------------------------------------------------------
     def _frame_axes(self) -> tuple[float, float, float]:
         """Unit heading (hx, hy) of the frame's x axis on the floor, and its pitch [rad] about its y axis."""
-        R = self.data.xmat[self._fb]
-        c = math.hypot(R[0], R[3])
-        return R[0] / c, R[3] / c, math.atan2(-R[6], c)
+        r0, _, _, r3, _, _, r6, _, _ = self.data.xmat[self._fb].tolist()
+        c = math.hypot(r0, r3)
+        return r0 / c, r3 / c, math.atan2(-r6, c)
 
     def _rolling_reset(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)     # body poses of the reset state (positions only)
         xp = self.data.xpos
         hx, hy, pitch = self._frame_axes()
-        (lx, ly), (rx, ry) = xp[self._ob[0], :2], xp[self._ob[1], :2]
-        self._roll[:] = [float(lx), float(ly), float(rx), float(ry), hx, hy, pitch, 0.0]
+        (lx, ly), (rx, ry) = xp[self._ob[0], :2].tolist(), xp[self._ob[1], :2].tolist()
+        self._roll[:] = [lx, ly, rx, ry, hx, hy, pitch]
 
     def _rolling_angles(self) -> None:
         """Odometer angles of the ``"rolling"`` sensor, advanced from the last sample to now.
@@ -443,7 +439,7 @@ class MujocoPlant(Plant):
         Delta angle = ds / r - Delta pitch, r the radius of 1440 pulses of 0.082 mm. ds is the
         centre's displacement projected on the mean of the two samples' headings: for a steady turn the
         chord of an arc is parallel to the heading at its middle, so the sample-rate integration errs by
-        (Delta psi)^2 / 24 of the travel (3e-7 for 100 Hz at 0.5 rad/s).
+        (Delta psi)^2 / 24 of the travel (1e-6 for 100 Hz at 0.5 rad/s).
         """
         st = self._roll
         # mj_step leaves the body poses of the step's start (one physics step behind qpos): recompute them
@@ -455,12 +451,12 @@ class MujocoPlant(Plant):
         n = math.hypot(mx, my)
         mx, my = mx / n, my / n
         dpitch = pitch - st[6]
-        for j in (0, 1):
-            x, y = xp[self._ob[j], 0], xp[self._ob[j], 1]
-            ds = (x - st[2 * j]) * mx + (y - st[2 * j + 1]) * my
-            self._odo_angle[j] += ds / self._r_odo - dpitch
-            st[2 * j], st[2 * j + 1] = x, y
-        st[4], st[5], st[6] = hx, hy, pitch
+        lx, ly = xp[self._ob[0], :2].tolist()
+        rx, ry = xp[self._ob[1], :2].tolist()
+        ang, r = self._odo_angle, self._r_odo
+        ang[0] += ((lx - st[0]) * mx + (ly - st[1]) * my) / r - dpitch
+        ang[1] += ((rx - st[2]) * mx + (ry - st[3]) * my) / r - dpitch
+        st[0], st[1], st[2], st[3], st[4], st[5], st[6] = lx, ly, rx, ry, hx, hy, pitch
 
     def _check(self, where: str) -> None:
         """Raise :class:`SimulationDiverged` if MuJoCo raised any warning or the state is not finite."""

@@ -602,7 +602,8 @@ def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
 
 
 def run_rows(runs: list[dict], *, executor: str = "inline", workers: int | None = None) -> dict:
-    """Run ``runs`` (``{"run_id", "config"}``) on an executor without a store; their rows by run id.
+    """Run ``runs`` (``{"run_id", "config"}``) on an executor without a store; their rows by run id, in the
+    order of ``runs`` (not of completion, so a report built from them is the same on every executor).
 
     For checks: nothing is written, a lost batch raises :class:`ExecutorError`.
     """
@@ -622,4 +623,4 @@ def run_rows(runs: list[dict], *, executor: str = "inline", workers: int | None 
         ex.close(abort=True)
         raise
     ex.close()
-    return rows
+    return {run["run_id"]: rows[run["run_id"]] for run in runs}
