@@ -517,3 +517,24 @@ def test_run_rows_come_back_in_the_order_of_the_runs():
     assert list(rows) == [r["run_id"] for r in runs]
     assert [(row["controller"], row["setpoint.amplitude"]) for row in rows.values()] == \
         [(r["config"]["controller"], r["config"]["setpoint.amplitude"]) for r in runs]
+
+
+@pytest.mark.parametrize("keys,words", [
+    ({"setpoint": {"duration": 3600.0}, "plant": {"timestep": 1e-5}}, ["physics steps", "3.6e+08"]),
+    ({"setpoint": {"kind": "path", "path": "eight"}, "path": {"v_max": 1e-4}}, ["plan lasts", "path.v_max"]),
+])
+def test_a_sweep_and_a_check_refuse_what_run_refuses(keys, words):
+    """The same oversized run is refused by `run` (RunDef.from_keys), a sweep spec and a check spec."""
+    from wmr_sim.checks import parse_checks
+    from wmr_sim.run import RunDef
+    from wmr_sim.sweep import parse_spec
+    flat = {f"{g}.{k}": v for g, t in keys.items() for k, v in t.items()}
+    msgs = []
+    for make in (lambda: RunDef.from_keys(flat),
+                 lambda: parse_spec({"sweep": {"name": "big"}, "base": keys}, source="big"),
+                 lambda: parse_checks({"check": {"big": {**keys, "expect": {"rise_time_s": {"max": 1.0}}}}})):
+        with pytest.raises(ConfigError) as e:
+            make()
+        msgs.append(str(e.value))
+    for m in msgs:
+        assert all(w in m for w in words), m

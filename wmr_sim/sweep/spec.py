@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from ..run.definition import RunDef, canonical_json, check_alias, check_combination, run_id
+from ..run.definition import RunDef, canonical_json, check_alias, check_combination, check_size, run_id
 from ..run.keys import (ALIAS_PREFIX, CONTROLLER_NAMES, GRAVITY, MODEL_PARAMS, TYRE_NOMINAL_LOAD_N, Param,  # noqa: F401
                         check_value, controller_names, lookup, model_nominals, model_param, parameters, tuning_owner)
 
@@ -402,7 +402,10 @@ def expand(spec: Spec) -> list[dict]:
                         if _applies(k, c, names):
                             cfg[k] = d.draw(spec.seed, s, P.get(k))
                 check_combination(cfg, spec.source)
-                skey = tuple(sorted((k, v) for k, v in cfg.items() if k.startswith("setpoint.")))
+                check_size(cfg, spec.source)
+                # The keys the reference reads (a path's plan also reads path.* and the robot's MJCF).
+                skey = tuple(sorted((k, v) for k, v in cfg.items()
+                                    if k.startswith(("setpoint.", "path.")) or k == "plant.mjcf"))
                 if skey not in ref_checked:
                     ref_checked[skey] = True
                     try:
