@@ -53,8 +53,8 @@ class Controller(ABC):
 
     def _use_model(self, model) -> None:
         """Design on ``model`` (default: Eq. 5 discretised at Ts = 0.01 s); ``ts`` is its sample time."""
-        from .models import discretise
-        self.model = model if model is not None else discretise()
+        from .models import paper_model
+        self.model = model if model is not None else paper_model()
         self.ts = float(self.model.ts)
 
     def _use_delay(self, delay_comp, delay) -> None:

@@ -58,7 +58,7 @@ from scipy.linalg import block_diag, solve_discrete_are, solve_discrete_lyapunov
 from .base import Controller, saturate
 from .errors import SolverError, TuningError, check_real
 from .lqmpc import _lp_max, set_lq_tuning, steady_state_map
-from .models import DiscreteModel, discretise
+from .models import DiscreteModel, paper_model
 from .qp import DenseQP
 
 __all__ = ["LQMPCMIMO", "LQMPC_MIMO_DEFAULTS", "OBSERVERS", "stacked_model", "heading_weight_matrix",
@@ -401,7 +401,7 @@ class LQMPCMIMO(Controller):
                  solver: str = LQMPC_MIMO_DEFAULTS["solver"], observer: str = LQMPC_MIMO_DEFAULTS["observer"],
                  sigma_d: float = SIGMA_D, sigma_y: float = SIGMA_Y):
         if model is None:
-            model = discretise()
+            model = paper_model()
         models = (model, model) if isinstance(model, DiscreteModel) else tuple(model)
         if len(models) != 2 or not all(isinstance(m, DiscreteModel) for m in models):
             raise TuningError(f"model: expected a DiscreteModel or a (left, right) pair, got {model!r}")

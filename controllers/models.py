@@ -8,6 +8,7 @@ Syst., section 3.2, Eq. (5).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -78,6 +79,16 @@ def _gamma(Ac: np.ndarray, Bc: np.ndarray, t: float):
     n = Ac.shape[0]
     M = expm(np.block([[Ac, Bc], [np.zeros((1, n + 1))]]) * t)
     return M[:n, :n], M[:n, n:]
+
+
+@functools.lru_cache(maxsize=1)
+def paper_model() -> DiscreteModel:
+    """Eq. (5) discretised at Ts = 0.01 s, the laws' default design model: computed once (python-control's
+    c2d takes ~30 ms) and shared, so its arrays are read-only."""
+    m = discretise()
+    for arr in (m.a, m.b, m.A, m.B, m.C):
+        arr.setflags(write=False)
+    return m
 
 
 def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER, delay: float = 0.0) -> DiscreteModel:

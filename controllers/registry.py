@@ -56,7 +56,7 @@ from .errors import ControllerError, TuningError, check_bool, check_int
 from .gpc import GPC
 from .lqmpc import LQMPC
 from .lqmpc_mimo import LQMPCMIMO
-from .models import DiscreteModel, discretise
+from .models import DiscreteModel, paper_model
 from .pid import PID
 from .qp import SOLVERS
 
@@ -301,7 +301,7 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
         if kw.get("constrained") is not None:
             kw["constrained"] = check_bool("constrained", kw["constrained"])
         return cls(model=model, **kw)
-    design = model if model is not None else discretise()
+    design = model if model is not None else paper_model()
     try:
         c = cls(model=design, **kw)
     except ControllerError:

@@ -232,3 +232,16 @@ def test_params_from_strings():
                         "dumax": None, "solver": "daqp", "ts": 0.01}
     assert c.preview == 1
     assert build("gpc", {}).params["ny"] == 28 and build("gpc", {}).preview == 19
+
+
+def test_the_default_design_model_is_discretised_once_and_shared_read_only():
+    """Every law built without a model designs on the same Eq. (5) model, equal to a fresh discretise()."""
+    import controllers
+    from controllers.models import discretise
+    a, b = controllers.build("gpc"), controllers.build("lqmpc")
+    assert a.model is b.model
+    fresh = discretise()
+    for name in ("a", "b", "A", "B", "C"):
+        np.testing.assert_array_equal(getattr(a.model, name), getattr(fresh, name))
+        with pytest.raises(ValueError):
+            getattr(a.model, name)[0] = 1.0        # shared: nobody may change it in place
