@@ -313,7 +313,8 @@ def test_user_mjcf_file_and_its_errors(capsys, tmp_path):
     assert "left_wheel_motor" in one_line(capsys, "run", "--set", f"plant.mjcf={scene}")
     robot.write_text("<mujoco>\n  <worldbody>\n    <body>\n  </worldbody>\n</mujoco>\n")
     line = one_line(capsys, "run", "--set", f"plant.mjcf={scene}")
-    assert "line" in line.lower() or "xml" in line.lower(), line
+    # The parse error is said, with the line of the broken element in the included robot file (line 3).
+    assert "could not be parsed" in line and "Line number=3" in line, line
     missing = one_line(capsys, "run", "--set", f"plant.mjcf={tmp_path / 'none.xml'}")
     assert "none.xml" in missing, missing
 

@@ -499,9 +499,15 @@ def test_progress_one_line_per_ten_percent_off_a_terminal_and_a_bar_on_one():
     assert q.getvalue() == ""
 
 
-def test_errors_are_wmr_sim_errors():
-    assert issubclass(ExecutorError, WmrSimError)
-    assert issubclass(ConfigError, WmrSimError)
+def test_sweep_errors_reach_the_user_as_one_line_exit_2(tmp_path, capsys):
+    """A spec error (ConfigError, a WmrSimError like ExecutorError) reaches the user as exit 2, one line."""
+    from experiments.cli import main
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[sweep]\nname = "bad"\n[grid]\ncontroller = ["gpc"]\nsetpoint.amplitud = [1.0, 2.0]\n')
+    assert main(["sweep", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "setpoint.amplitud" in err, err
+    assert issubclass(ExecutorError, WmrSimError)       # what main() turns into exit 2 (experiments/cli)
     assert canonical_json({"b": 1, "a": 0.1}) == '{"a":0.1,"b":1}'
 
 
