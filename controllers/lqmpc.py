@@ -49,6 +49,7 @@ from scipy.optimize import linprog
 
 from .base import Controller, saturate
 from .errors import SolverError, TuningError, check_bool, check_int, check_real
+from .gpc import HORIZON_MAX, HORIZON_WHY
 from .models import DiscreteModel
 from .qp import SOLVERS, DenseQP
 
@@ -253,8 +254,8 @@ def _design(A, B, C, r, nc, na):
 #: Largest control horizon n_c [samples] of the SISO law: building the MCAS for n_c = 100 takes about 2 s
 #: here (n_c = 200: 11 s) and the paper's largest is 40.
 NC_MAX = 100
-#: Largest preview n_a [samples]: 5 s at 100 Hz (the GPC's bound).
-NA_MAX = 500
+#: Largest preview n_a [samples]: the GPC's horizon bound (5 s at 100 Hz), one limit for both laws.
+NA_MAX = HORIZON_MAX
 
 
 def set_lq_tuning(ctrl, r, nc, na, constrained, umax, solver, nc_max: int = NC_MAX) -> None:
@@ -266,7 +267,7 @@ def set_lq_tuning(ctrl, r, nc, na, constrained, umax, solver, nc_max: int = NC_M
     ctrl.r = check_real("r", r, lo=0.0, lo_open=True)
     ctrl.nc = check_int("nc", nc, lo=1, hi=nc_max, what=f"at most {nc_max}: the offline design grows fast "
                                                        f"with n_c; the paper's largest is 40")
-    ctrl.na = check_int("na", na, lo=0, hi=NA_MAX, what="at most 500 samples = 5 s of preview")
+    ctrl.na = check_int("na", na, lo=0, hi=NA_MAX, what=HORIZON_WHY)
     ctrl.constrained = check_bool("constrained", constrained)
     ctrl.umax = check_real("umax", umax, lo=0.0, lo_open=True, unit="V")
     if solver not in SOLVERS:

@@ -75,13 +75,13 @@ SIGMA_Y = 1.64e-3 / math.sqrt(12.0)
 #: (docs/controllers.md: chosen on the MuJoCo braking scenarios against rest chatter).
 SIGMA_D = 0.03
 
+#: Largest control horizon of the coupled law (two inputs: its MCAS for n_c = 50 takes about 3 s to build here).
+NC_MAX_MIMO = 50
+
 #: Defaults: the paper's LQ-MPC tuning per wheel (R = 0.045, n_c = 1, n_a = 18), 12 V, the heading
 #: weight chosen on the MuJoCo braking scenario, and the input-disturbance observer, which holds the
 #: heading under a one-wheel braking torque better than every decoupled law (docs/controllers.md);
 #: observer="output" is the paper's (Rossiter's) estimate, with which wh = 0 is exactly two lqmpc laws.
-#: Largest control horizon of the coupled law (two inputs: its MCAS for n_c = 50 takes about 3 s to build here).
-NC_MAX_MIMO = 50
-
 LQMPC_MIMO_DEFAULTS = {"r": 0.045, "nc": 1, "na": 18, "wh": 4.0, "constrained": False, "umax": 12.0,
                        "solver": "daqp", "observer": "input"}
 

@@ -238,3 +238,18 @@ def test_identification_intervals_widen_with_odometer_noise(identification):
     w1 = np.diff(noisy.uncertainty["tau_ci95"])[0]
     assert w1 > w0
     assert noisy.uncertainty["tau_ci95"][0] <= noisy.tau <= noisy.uncertainty["tau_ci95"][1]
+
+
+def test_a_battery_sag_on_the_currentless_linear_plant_is_refused():
+    """The linear plant has no motor current: a battery's internal resistance would silently do nothing."""
+    import controllers
+    from wmr_sim.errors import ConfigError
+    from wmr_sim.loop import run_closed_loop
+    from wmr_sim.plants import LinearPlant
+    from wmr_sim.power import PowerStage
+    with pytest.raises(ConfigError, match="r_internal"):
+        run_closed_loop(LinearPlant(), controllers.build_loop("pid"), np.ones((10, 2)),
+                        power=PowerStage(v_open=12.0, r_internal=0.5))
+    tr = run_closed_loop(LinearPlant(), controllers.build_loop("pid"), np.ones((10, 2)),
+                         power=PowerStage(pwm_bits=8))            # a PWM grid needs no current
+    assert np.all(np.isfinite(tr.voltage))

@@ -245,6 +245,9 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             raise ConfigError(f"delay: expected 0 <= delay < the control period {control_period:g} s, got {delay!r}")
     delayed = measured or d_fixed > 0.0
     stage = power if power is not None and not power.ideal else None
+    if stage is not None and stage.r_internal and plant.name != "mujoco":
+        raise ConfigError(f"power: a battery's internal resistance needs the motor currents, which only the "
+                          f"MuJoCo plant has; got r_internal = {stage.r_internal:g} ohm on the {plant.name} plant")
     names = plant.body_names if record_bodies else ()
     out = Sample(n, len(names))
     u = np.zeros((n, 2))
@@ -295,7 +298,7 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             vl = umax if vl > umax else (-umax if vl < -umax else vl)
             vr = umax if vr > umax else (-umax if vr < -umax else vr)
             if stage is not None:
-                vl, vr, supply[k] = stage.deliver(vl, vr, current[k, 0], current[k, 1])
+                vl, vr, supply[k] = stage.deliver(vl, vr, float(current[k, 0]), float(current[k, 1]))
             volt[k, 0] = vl
             volt[k, 1] = vr
             if dist is not None:

@@ -33,6 +33,7 @@ import math
 import numpy as np
 
 from .odometry import OdometryEstimator
+from .setpoints import TS
 
 __all__ = ["PoseFeedback", "FEEDBACK_MODES", "GAINS"]
 
@@ -60,12 +61,15 @@ class PoseFeedback:
     """
 
     def __init__(self, plan, mode: str, wheel_radius: float, track_width: float, odometer_track: float,
-                 distance_scale: float = 1.0, gains: dict | None = None, ts: float = 0.01):
+                 distance_scale: float = 1.0, gains: dict | None = None, ts: float = TS):
         self.plan, self.mode = plan, mode
         self.r, self.hb, self.ts = float(wheel_radius), 0.5 * float(track_width), float(ts)
         self.dscale = float(distance_scale)
         g = {**GAINS, **(gains or {})}
         self.kx, self.ky, self.kpsi = g["k_x"], g["k_y"], g["k_psi"]
+        self._truth = mode == "truth"
+        self._s = self.r * self.dscale               # ground distance per radian of the wheel-angle estimate
+        self._ts_r = self.ts / self.r                # wheel angle per (m/s) of rim speed over one sample
         self.odo = OdometryEstimator(odometer_track)
         n = len(plan.t)
         self.estimate = np.zeros((n, 3))
@@ -86,11 +90,11 @@ class PoseFeedback:
             self._p0 = (float(p[0]), float(p[1]), float(p[2]))
             self.odo.reset((0.0, 0.0, 0.0), (0.0, 0.0))
             self._y0 = (float(out.y[k, 0]), float(out.y[k, 1]))
-        s = self.r * self.dscale
+        s = self._s
         ex_, ey_, epsi_ = self.odo.update(s * (float(out.y[k, 0]) - self._y0[0]),
                                           s * (float(out.y[k, 1]) - self._y0[1]))
         self.estimate[k] = (ex_, ey_, epsi_)
-        if self.mode == "truth":
+        if self._truth:
             x, y, psi = float(p[0]) - self._p0[0], float(p[1]) - self._p0[1], float(p[2]) - self._p0[2]
         else:
             x, y, psi = ex_, ey_, epsi_
@@ -100,10 +104,10 @@ class PoseFeedback:
         c, sn = math.cos(psi), math.sin(psi)
         ex = c * (xr - x) + sn * (yr - y)
         ey = -sn * (xr - x) + c * (yr - y)
-        epsi = math.atan2(math.sin(psir - psi), math.cos(psir - psi))
-        v = vr * math.cos(epsi) + self.kx * ex
-        w = wr + vr * (self.ky * ey + self.kpsi * math.sin(epsi))
+        # Kanayama's law needs only cos and sin of the heading error, so it is not wrapped.
+        v = vr * math.cos(psir - psi) + self.kx * ex
+        w = wr + vr * (self.ky * ey + self.kpsi * math.sin(psir - psi))
         dv, dw = v - vr, (w - wr) * self.hb
-        self.dl += self.ts / self.r * (dv - dw)
-        self.dr += self.ts / self.r * (dv + dw)
+        self.dl += self._ts_r * (dv - dw)
+        self.dr += self._ts_r * (dv + dw)
         return dl, dr

@@ -55,11 +55,10 @@ class PowerStage:
         return self.pwm_bits == 0 and self.deadband_v == 0.0 and self.v_open is None and self.r_internal == 0.0
 
     def bus_voltage(self, i_left: float, i_right: float) -> float:
-        """V_bus [V] with the two motor currents [A] drawn (nan currents, as on the linear plant, draw none)."""
+        """V_bus [V] with the two motor currents [A] drawn (a sag needs currents: the MuJoCo plant's)."""
         v = self.u_nominal if self.v_open is None else self.v_open
         if self.r_internal:
-            i = (abs(i_left) if i_left == i_left else 0.0) + (abs(i_right) if i_right == i_right else 0.0)
-            v -= self.r_internal * i
+            v -= self.r_internal * (abs(i_left) + abs(i_right))
         return v if v > 0.0 else 0.0
 
     def duty(self, v_cmd: float) -> float:

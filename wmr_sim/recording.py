@@ -491,7 +491,6 @@ def _run_until_stopped(proc: subprocess.Popen, on_ready=None) -> int:
             on_ready()
         return proc.wait()
     except KeyboardInterrupt:
-        _stop(proc)
         return 130
     finally:
         _stop(proc)
