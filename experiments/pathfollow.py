@@ -23,7 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from wmr_sim.run import RunDef, simulate, trace_metrics  # noqa: E402
+from wmr_sim.run import TS, RunDef, parameters, simulate, trace_metrics  # noqa: E402
+from wmr_sim.run.keys import model_nominals  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 from wmr_sim.sweep import expand, parse_spec  # noqa: E402
 from wmr_sim.sweep.runner import run_rows  # noqa: E402
@@ -38,14 +39,26 @@ LAWS = ("pid", "gpc", "lqmpc")
 ROBOTS = {"model": {}, "hinge sensor": {"odometer.sensor": "hinge"}}
 #: The slip scenario: slippery tyres and a hard acceleration along the figure-eight.
 SLIP = {"model.tyre_friction": 0.15, "path.a_max": 3.0, "path.v_max": 0.5}
+#: Start of the paths [s].
+T0 = 0.5
+
+
+def _sensor(edits: dict) -> str:
+    return edits.get("odometer.sensor", parameters()["odometer.sensor"].default)
+
+
+def _slip_words() -> str:
+    return (f"tyre friction {SLIP['model.tyre_friction']:g}, rim acceleration up to {SLIP['path.a_max']:g} m/s², "
+            f"rim speed {SLIP['path.v_max']:g} m/s")
 
 
 def spec() -> dict:
     """The study as a sweep spec (the dict of its TOML)."""
     return {"sweep": {"name": "pathfollow", "traces": False},
-            "base": {"setpoint": {"kind": "path", "t0": 0.5}},
+            "base": {"setpoint": {"kind": "path", "t0": T0}},
             "grid": {"controller": list(LAWS), "setpoint": {"path": ["eight", "square"]},
-                     "pose": {"feedback": ["none", "odometry", "truth"]}, "odometer": {"sensor": ["rolling", "hinge"]}}}
+                     "pose": {"feedback": ["none", "odometry", "truth"]},
+                     "odometer": {"sensor": [_sensor(e) for e in ROBOTS.values()]}}}
 
 
 def sideways_travel(pose) -> float:
@@ -61,7 +74,7 @@ def sideways_travel(pose) -> float:
 def _xy_figure(figdir: Path, traces: dict, slip) -> str:
     fname = "pathfollow_xy.png"
     fig, axes = plt.subplots(1, 3, figsize=(16, 5))
-    for ax, (title, tr) in zip(axes, list(traces.items()) + [("slip: tyre friction 0.15, 3 m/s² (open loop)", slip)]):
+    for ax, (title, tr) in zip(axes, list(traces.items()) + [(f"slip: {_slip_words()} (open loop)", slip)]):
         plan = tr.plan
         ax.plot(plan.path.x, plan.path.y, "k--", lw=1, label="path")
         p = tr.pose - tr.pose[0]
@@ -80,12 +93,13 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
     figdir.mkdir(parents=True, exist_ok=True)
     rows = list(run_rows(expand(parse_spec(spec(), source="pathfollow")), executor=executor, workers=2).values())
     table = {}
+    robot_of = {_sensor(e): name for name, e in ROBOTS.items()}
     for r in rows:
-        robot = "model" if r["odometer.sensor"] == "rolling" else "hinge sensor"
+        robot = robot_of[r["odometer.sensor"]]
         table.setdefault(robot, {}).setdefault(r["setpoint.path"], {}).setdefault(r["controller"], {})[
             r["pose.feedback"]] = {k: r[k] for k in ("cross_track_rms_m", "final_position_error_m",
                                                       "odometry_drift_m", "odometry_heading_drift_deg")}
-    base = {"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "eight", "setpoint.t0": 0.5,
+    base = {"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "eight", "setpoint.t0": T0,
             "pose.feedback": "odometry"}
     traces = {f"odometry feedback, {name}": simulate(RunDef.from_keys({**base, **edits}))
               for name, edits in ROBOTS.items()}
@@ -105,9 +119,9 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
     L = ["## Path following with pose feedback", "",
          "The paper's laws track wheel-angle set points; here an outer loop closes around the robot's pose: "
          "Kanayama's tracking law (ICRA 1990) on the odometry estimate (dead reckoning from the two odometer "
-         "counts, what the robot knows) or on the true pose, shaping the wheel set points at 100 Hz. The speed "
-         "profile bounds the rim speed (0.3 m/s) and acceleration (0.6 m/s², now including the part from "
-         "curvature change). Cross-track RMS and final position error of the true pose [mm]; odometry drift = "
+         f"counts, what the robot knows) or on the true pose, shaping the wheel set points at {1 / TS:g} Hz. The "
+         f"speed profile bounds the rim speed ({parameters()['path.v_max'].default:g} m/s) and acceleration "
+         f"({parameters()['path.a_max'].default:g} m/s², the part from curvature change included). Cross-track RMS and final position error of the true pose [mm]; odometry drift = "
          "estimate against truth at the end [mm].", ""]
     for robot, by_path in ((name, table[name]) for name in ROBOTS):
         L += [f"**{'The model robot (encoders read the rolling odometer wheels)' if robot == 'model' else 'Encoders reading the simulated wheel hinges (odometer.sensor = hinge)'}**", "",
@@ -123,16 +137,18 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
         L.append("")
     mdl, hng = table["model"], table["hinge sensor"]
     L += [f"![path following](figures/{f})", "",
-          "On the model robot the odometry estimate stays within "
-          f"{1e3 * max(mdl[p][law]['none']['odometry_drift_m'] for p in mdl for law in LAWS):.1f} mm of the truth "
-          "over a whole path, so odometry feedback does as well as true-pose feedback. Its odometer wheels trail "
-          "70 mm behind the axle (they are the frame's rear support), so every turn drags them sideways; a real "
+          "On the model robot the odometry estimate ends every path within "
+          f"{1e3 * max(mdl[p][law][m]['odometry_drift_m'] for p in mdl for law in LAWS for m in mdl[p][law]):.2f} "
+          "mm of the truth (with or without feedback), and odometry feedback's cross-track RMS is within "
+          f"{1e3 * max(abs(c['odometry']['cross_track_rms_m'] - c['truth']['cross_track_rms_m']) for bl in mdl.values() for c in bl.values()):.2f} mm "
+          f"of true-pose feedback's. Its odometer wheels trail {-1e3 * model_nominals()['odometer_x']:.0f} mm behind "
+          "the axle (they are the frame's rear support), so every turn drags them sideways; a real "
           "wheel still rolls exactly along its heading, but MuJoCo's sliding contact sinks deeper into the floor "
-          "than a rolling one and the simulated wheel's hinge over-counts by about 1 % (robot_mjcf/README.md, "
+          "than a rolling one and the simulated wheel's hinge over-counts in every turn (robot_mjcf/README.md, "
           "\"Odometer position\"). Read from that hinge, the estimate drifts by about "
           f"{1e3 * np.median([hng[p][law]['none']['odometry_drift_m'] for p in hng for law in LAWS]):.0f} mm over a "
           "path, and feedback on it follows the estimate, not the path.", "",
-          "Slip (tyre friction 0.15, rim acceleration up to 3 m/s², rim speed 0.5 m/s, GPC, open loop), the "
+          f"Slip ({_slip_words()}, GPC, open loop), the "
           "final error split into what the robot can see (its odometry estimate against the plan) and what it "
           "cannot (the estimate against the truth):", "",
           "| robot | final error [mm] | estimate vs plan [mm] | odometry drift [mm] | heading drift [deg] | "

@@ -37,3 +37,19 @@ def test_the_command_line_starts_without_python_control():
     code = "import sys, experiments.cli; print('control' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+def test_the_spec_format_examples_in_the_docs_are_accepted(monkeypatch):
+    """The first TOML example of docs/sweeps.md is a valid sweep spec and that of docs/checks.md a valid check
+    spec (their short name lqi is examples/lqi_law.py), so a user who copies them gets a run, not an error."""
+    import re
+    import tomllib
+
+    from wmr_sim.checks import parse_checks
+    from wmr_sim.sweep import expand, parse_spec
+    monkeypatch.syspath_prepend(str(ROOT / "examples"))
+
+    def first_toml(doc):
+        return tomllib.loads(re.search(r"```toml\n(.*?)```", (ROOT / "docs" / doc).read_text(), re.S).group(1))
+    assert len(expand(parse_spec(first_toml("sweeps.md"), source="docs/sweeps.md"))) > 0
+    assert len(parse_checks(first_toml("checks.md")).checks) == 2
