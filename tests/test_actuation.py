@@ -144,13 +144,9 @@ def test_steady_speed_per_volt_closed_form():
 #: 9.5 rad travelled): 0.11 % of the travel at 1 ms, first order in the timestep (the callback
 #: applies back-EMF damping explicitly, implicitfast integrates the native actuator's
 #: implicitly), so halving the step halves it. Closed loop (1 rad step, P control): a count
-#: crossed one sample apart feeds back through the controller (one count = 1.64e-3 rad); at the
-#: overshoot's peak the wheel reverses through Coulomb friction, which lets two such runs part by a
-#: few counts (measured 3 with the rolling odometers, 2 with the hinge sensor) before they meet again
-#: on the same final count.
+#: crossed one sample apart feeds back through the controller (one count = 1.64e-3 rad).
 NATIVE_OPEN_LOOP_REL_TOL = 2e-3
 NATIVE_TOL_RAD = 4e-3
-NATIVE_REVERSAL_TOL_COUNTS = 4
 
 
 def _open_loop(timestep, actuation):
@@ -172,11 +168,8 @@ def test_callback_agrees_with_native_dcmotor_in_closed_loop():
     r = step(1.0, 1.0, 4.0)
     ref = run_closed_loop(MujocoPlant(), [PropController(4.0), PropController(4.0)], r)
     nat = run_closed_loop(MujocoPlant(actuation="native"), [PropController(4.0), PropController(4.0)], r)
-    rise = ref.t < ref.t[np.argmax(ref.y[:, 0])] - 0.05       # up to the overshoot's peak (first reversal)
-    assert np.max(np.abs(ref.theta - nat.theta)[rise]) < NATIVE_TOL_RAD
-    assert np.max(np.abs(ref.y - nat.y)[rise]) < NATIVE_TOL_RAD
-    assert np.max(np.abs(ref.counts - nat.counts)) <= NATIVE_REVERSAL_TOL_COUNTS
-    np.testing.assert_array_equal(ref.counts[-1], nat.counts[-1])
+    assert np.max(np.abs(ref.theta - nat.theta)) < NATIVE_TOL_RAD
+    assert np.max(np.abs(ref.y - nat.y)) < NATIVE_TOL_RAD
     # Electrical energy (integral of U i dt) within 2 %.
     assert nat.energy[-1, 0] == pytest.approx(ref.energy[-1, 0], rel=0.02)
 

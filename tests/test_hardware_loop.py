@@ -64,14 +64,18 @@ def test_zero_delay_and_ideal_power_stage_are_bit_identical_to_no_option():
 
 
 def test_mujoco_delay_is_rounded_to_the_physics_step_and_changes_the_response():
-    no = simulate(RunDef.from_keys({"controller": "gpc", "setpoint.duration": 2.0}))
-    de = simulate(RunDef.from_keys({"controller": "gpc", "setpoint.duration": 2.0, "loop.delay": "pic32"}))
+    def run(delay):
+        keys = {"controller": "gpc", "setpoint.duration": 2.0}
+        return simulate(RunDef.from_keys(keys if delay is None else {**keys, "loop.delay": delay}))
+    no, de = run(None), run("pic32")
     assert np.all(de.delay_s == 0.0067)
+    # On the 1 ms physics step 6.7 ms acts as 7 ms: the same run as a 7 ms delay, not as 6 ms.
+    np.testing.assert_array_equal(de.theta, run(0.007).theta)
+    assert not np.array_equal(de.theta, run(0.006).theta)
     # u_0 = 0 (at rest) and the first non-zero command is delayed: the wheel starts later.
     k = int(np.flatnonzero(np.abs(no.theta[:, 0]) > 1e-3)[0])
     kd = int(np.flatnonzero(np.abs(de.theta[:, 0]) > 1e-3)[0])
-    assert kd >= k
-    assert not np.array_equal(no.y, de.y)
+    assert kd > k
 
 
 def test_pic32_delays_are_the_papers_per_controller():
@@ -91,13 +95,27 @@ def test_pic32_delay_of_an_outside_law_is_refused(monkeypatch):
         simulate(RunDef.from_keys({"controller": "lqi_law:LQI", "plant.kind": "linear", "loop.delay": "pic32"}))
 
 
-def test_measured_delay_is_scaled_compute_time_and_counts_overruns():
+def test_measured_delay_is_scaled_compute_time_and_counts_overruns(monkeypatch):
+    """A scripted clock: the law's steps take 0.3, 0.7, 1.2 ms in turn; scaled by 10 they delay the command by
+    3 and 7 ms, and the third overruns the 10 ms period (it is held one period and counted)."""
+    import itertools
+    from types import SimpleNamespace
+
+    import wmr_sim.loop as loop
+    ticks = itertools.count(0, 1)
+    durations = itertools.cycle((300_000, 700_000, 1_200_000))           # ns per controller step
+
+    def clock():                                     # called twice a step: start, then start + duration
+        n = next(ticks)
+        return (n // 2) * 10**9 + (next(durations) if n % 2 else 0)
+    monkeypatch.setattr(loop, "time", SimpleNamespace(perf_counter_ns=clock))
     rd = RunDef.from_keys({"controller": "gpc", "plant.kind": "linear", "loop.delay": "measured",
-                           "loop.cpu_scale": 1e4, "setpoint.duration": 1.5})
+                           "loop.cpu_scale": 10.0, "setpoint.duration": 1.5})
     tr = simulate(rd)
-    np.testing.assert_allclose(tr.delay_s, np.minimum(tr.step_us * 1e-6 * 1e4, 0.01), rtol=1e-12)
-    m = trace_metrics(tr, rd)
-    assert m["deadline_overruns"] == int(np.sum(tr.step_us * 1e-6 * 1e4 >= 0.01)) and m["deadline_overruns"] > 0
+    n = len(tr.t)
+    expected = np.resize([0.003, 0.007, 0.01], n)
+    np.testing.assert_allclose(tr.delay_s, expected, rtol=1e-12)
+    assert trace_metrics(tr, rd)["deadline_overruns"] == len(range(2, n, 3))
 
 
 def test_delay_comp_recovers_the_no_delay_response():
@@ -165,12 +183,22 @@ def test_battery_sag_and_pwm_in_a_mujoco_trace():
     tr = simulate(rd)
     i = np.nan_to_num(tr.current)
     np.testing.assert_allclose(tr.supply, np.maximum(12.0 - 0.5 * np.abs(i).sum(axis=1), 0), rtol=1e-12)
-    k = int(np.argmax(np.abs(tr.voltage[:, 0])))
-    duty = tr.voltage[k, 0] / tr.supply[k]
-    assert duty * 255 == pytest.approx(round(duty * 255), abs=1e-9)        # on the 8-bit grid
-    assert np.min(tr.supply) < 11.0                   # the PID's 12 V launch draws amps: the bus sags
-    assert np.max(np.abs(tr.voltage)) < 12.0          # ... so the law's 12 V are not delivered
     ideal = simulate(RunDef.from_keys({"controller": "pid", "setpoint.duration": 2.0}))
+
+    def duty_steps(trace):                            # delivered / bus voltage in 8-bit steps, where not saturated
+        live = (np.abs(trace.voltage[:, 0]) > 1e-9) & (np.abs(trace.voltage[:, 0]) < trace.supply - 1e-9)
+        return trace.voltage[live, 0] / trace.supply[live] * 255
+    steps = duty_steps(tr)
+    assert len(steps) >= 50                           # enough unsaturated samples to test the grid
+    np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-9)   # every one on the 8-bit grid
+    v = ideal.voltage[:, 0]                          # without PWM bits most commands fall between steps
+    continuous = v[(np.abs(v) > 1e-9) & (np.abs(v) < 12.0 - 1e-9)] / 12.0 * 255
+    assert np.mean(np.abs(continuous - np.round(continuous)) > 1e-6) > 0.5
+    sag = np.abs(i).sum(axis=1) > 1.0                 # amps drawn: the bus is below 12 V by r |i| ...
+    assert np.any(sag) and np.all(tr.supply[sag] < 12.0 - 0.5 * 1.0)
+    full = np.abs(tr.u[:, 0]) >= 12.0                 # ... so where the law asks 12 V it gets the sagged bus
+    assert np.any(full & sag)
+    np.testing.assert_allclose(np.abs(tr.voltage[full & sag, 0]), tr.supply[full & sag], rtol=1e-12)
 
     # Less voltage while the PID is saturated (about 40 ms of launch here): a slower peak wheel speed.
     assert np.max(tr.omega[:, 0]) < 0.95 * np.max(ideal.omega[:, 0])

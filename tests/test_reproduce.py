@@ -92,11 +92,18 @@ def test_report_numbers_meet_the_timestep_goal(out):
     assert np.isfinite(res["identification"]["K"])
 
 
-@pytest.mark.xfail(strict=True, reason="known misses of the 2 % timestep goal (TIMESTEP_KNOWN_MISSES)")
-def test_timestep_goal_known_misses(out):
+def test_timestep_known_misses_are_in_the_results(out):
     _, figs = _timestep_figures(out)
-    for key in sorted(TIMESTEP_KNOWN_MISSES):
-        assert abs(figs[key][0]) < 2.0, (key, figs[key])
+    assert TIMESTEP_KNOWN_MISSES <= set(figs)
+
+
+@pytest.mark.parametrize("key", sorted(TIMESTEP_KNOWN_MISSES))
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="a known miss of the 2 % timestep goal")
+def test_timestep_goal_known_miss(out, key):
+    """One strict expected failure per known miss: meeting the goal on one of them shows (XPASS) alone."""
+    _, figs = _timestep_figures(out)
+    change = figs[key][0]
+    assert abs(change) < 2.0, (key, figs[key])
 
 
 def test_cli_reproduce_progress_is_quiet_off_a_terminal(tmp_path, capfd, monkeypatch):

@@ -29,15 +29,29 @@ def test_every_law_and_design_meets_the_same_robots(section):
     assert {r["loop.delay"] for r in pop} == {"pic32"}
 
 
+#: The paper's Table 4 (rise [s], max |u| [V]), typed from the paper; the coupled law is held to LQ-MPC's row.
+PAPER_T4 = {"pid": (0.51, 12.0), "gpc": (0.33, 3.1), "lqmpc": (0.34, 2.44), "lqmpc-mimo": (0.34, 2.44)}
+
+
 def test_band_fractions_recounted_by_hand(section):
+    """Every law/design cell's fractions inside each band and inside all of them, recounted from the rows with
+    the reproduction's bands (rise +-0.08 s, overshoot <= 2 %, max |u| +-20 %, final error <= 2 counts)."""
     rb, pop = section["rb"], section["pop"]
     pn = rb.population_numbers(pop)
-    paper_gpc = {"rise": 0.33, "umax": 3.1}           # Table 4 (paper)
-    rows = [r for r in pop if r["controller"] == "gpc" and r["design.model"] == "paper"]
-    inside = [abs(r["rise_time_s_left"] - paper_gpc["rise"]) <= 0.08 and r["overshoot_pct_left"] <= 2.0
-              and abs(r["max_abs_input_v_left"] / paper_gpc["umax"] - 1) <= 0.2 and r["final_error_counts_left"] <= 2
-              for r in rows]
-    assert pn["gpc/paper"]["inside_all_pct"] == pytest.approx(100.0 * sum(inside) / len(inside))
+    fractions = set()
+    for cell, c in pn.items():
+        law, design = cell.split("/")
+        rise, umax = PAPER_T4[law]
+        rows = [r for r in pop if r["controller"] == law and r["design.model"] == design]
+        bands = [{"rise_time_s": abs(r["rise_time_s_left"] - rise) <= 0.08,
+                  "overshoot_pct": r["overshoot_pct_left"] <= 2.0,
+                  "max_abs_input_v": abs(r["max_abs_input_v_left"] / umax - 1) <= 0.2,
+                  "final_error_counts": r["final_error_counts_left"] <= 2} for r in rows]
+        for b in bands[0]:
+            assert c["inside_bands_pct"][b] == pytest.approx(100.0 * sum(x[b] for x in bands) / len(bands)), (cell, b)
+        assert c["inside_all_pct"] == pytest.approx(100.0 * sum(all(x.values()) for x in bands) / len(bands)), cell
+        fractions.add(c["inside_all_pct"])
+    assert len(fractions) > 1                         # the cells differ: a test of the counting, not of a constant
     assert pn["gpc/identified"]["design_tau_median_s"] > 0.07
 
 

@@ -60,12 +60,20 @@ def test_paper_bands_in_the_check_spec_are_the_papers():
         assert lin["overshoot_pct"] == {"max": 1.0}
 
 
-@pytest.mark.xfail(strict=True, reason="the paper's PID (tau_i = 1.24 s) is still 5.0 counts short at t = 4 s on "
-                                       "the linear model too: its integral tail after the anti-windup phase, "
-                                       "not the robot")
-def test_pid_final_error_at_most_2_counts(capsys):
+def test_pid_final_error_gate_is_the_known_miss_and_fails_for_that_reason(capsys):
+    """The paper's PID (tau_i = 1.24 s) is still short of the 2-count final error at t = 4 s on the MuJoCo
+    robot (and on the linear model: its integral tail after the anti-windup phase, not the robot). Its gate
+    must run and fail on exactly that (exit 1, no run error), not on a missing or broken spec; if the PID
+    ever meets it, this test fails and the known miss is to be retired."""
+    import json
+
     from experiments.cli import main
-    assert main(["check", str(CHECKS / "paper_pid_final_error.toml"), "--executor", "inline"]) == 0
+    rc = main(["check", str(CHECKS / "paper_pid_final_error.toml"), "--executor", "inline", "--json"])
+    (c,) = json.loads(capsys.readouterr().out)["checks"]
+    assert rc == 1 and not c["errors"], (rc, c)
+    assert sorted(c["failures"]) == sorted(f"final_error_counts_{w} {c['values'][f'final_error_counts_{w}']:.3f} "
+                                           "> max 2" for w in ("left", "right"))
+    assert min(c["values"].values()) > 2.0
 
 
 @pytest.mark.parametrize("name", ["gpc", "lqmpc"])
