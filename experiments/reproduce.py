@@ -35,14 +35,12 @@ from .beyond import beyond_section
 from .pathfollow import pathfollow_section
 from .robustness import robustness_section
 from .manoeuvres import cornering_metrics, cornering_setpoints, track
-from .paper import CONTROLLER_LABELS, ENERGY_BENEFIT_CLAIM_PCT, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4
+from .paper import BANDS_MUJOCO, CONTROLLER_LABELS, ENERGY_BENEFIT_CLAIM_PCT, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, \
+    TABLE4
 from .table4 import CONTROLLERS, table4
 
 __all__ = ["reproduce"]
 
-#: Acceptance bands of the MuJoCo Table 4 (issue 4), applied to the numbers in the report.
-BANDS_MUJOCO = {"rise_s": 0.08, "overshoot_pct": 2.0, "max_input_rel": 0.20, "benefit_pp": 8.0,
-                "final_error_counts": 2.0, "rms_vs_linear_rad": 0.03}
 #: Table 4 columns compared at half the timestep (relative change), and the absolute ones.
 TIMESTEP_REL = ("rise_time_s", "settling_time_s", "max_abs_input_v", "input_energy_v2s", "electrical_energy_j")
 TIMESTEP_ABS = ("overshoot_pct", "input_benefit_pct", "final_error_counts")

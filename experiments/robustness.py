@@ -37,9 +37,11 @@ from wmr_sim.run.keys import PIC32_DELAY_S  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 from wmr_sim.sweep import expand, parse_spec  # noqa: E402
 from wmr_sim.sweep.runner import run_rows  # noqa: E402
+from wmr_sim.sweep.spec import read_toml  # noqa: E402
+from wmr_sim.run import TS  # noqa: E402
 
 from .figures import _save, _style  # noqa: E402
-from .paper import CONTROLLER_LABELS, TABLE4  # noqa: E402
+from .paper import BANDS_MUJOCO, CONTROLLER_LABELS, TABLE4  # noqa: E402
 
 __all__ = ["population_spec", "delay_spec", "run_population", "run_delay", "in_bands", "robustness_section",
            "LAWS", "DELAYS_S", "SAMPLES_REPORT"]
@@ -47,28 +49,49 @@ __all__ = ["population_spec", "delay_spec", "run_population", "run_delay", "in_b
 LAWS = ("pid", "gpc", "lqmpc", "lqmpc-mimo")
 #: Robots in the report's population (the shipped sweep has 100).
 SAMPLES_REPORT = 10
-SEED = 2017
 #: Delays of the delay study [s]: 0 to just under the 10 ms period.
 DELAYS_S = (0.0, 0.002, 0.004, 0.006, 0.008, 0.0099)
-#: The reproduction's bands around the paper's Table 4 (issue 4), per metric.
-BANDS = {"rise_time_s": 0.08, "overshoot_pct": 2.0, "max_abs_input_v": 0.20, "final_error_counts": 2.0}
+#: The middle delay of the report's table [s] (LQ-MPC's PIC32 time).
+DELAY_MID_S = 0.004
+#: A delay degrades a law when its peak input exceeds the delay-free one by this factor (or it leaves the
+#: overshoot band).
+INPUT_RISE_MAX = 1.2
+#: The reproduction's bands around the paper's Table 4 (experiments.paper.BANDS_MUJOCO), per metric.
+BANDS = {"rise_time_s": BANDS_MUJOCO["rise_s"], "overshoot_pct": BANDS_MUJOCO["overshoot_pct"],
+         "max_abs_input_v": BANDS_MUJOCO["max_input_rel"], "final_error_counts": BANDS_MUJOCO["final_error_counts"]}
+#: The full study, the one home of the population's grid and distributions.
+SPEC_TOML = Path(__file__).resolve().parent / "sweeps" / "robustness.toml"
 SHORT = {"pid": "PID", "gpc": "GPC", "lqmpc": "LQMPC", "lqmpc-mimo": "coupled"}
 METRICS = ("rise_time_s", "overshoot_pct", "max_abs_input_v", "final_error_counts", "electrical_energy_j")
 UNITS = {"rise_time_s": "rise time [s]", "overshoot_pct": "overshoot [%]", "max_abs_input_v": "max |u| [V]",
          "final_error_counts": "final error [counts]", "electrical_energy_j": "electrical energy [J]"}
 
 
-def population_spec(samples: int = SAMPLES_REPORT, seed: int = SEED) -> dict:
-    """The population study as a sweep spec (the dict of its TOML)."""
-    return {"sweep": {"name": "robustness", "seed": seed, "traces": False},
-            "base": {"loop": {"delay": "pic32"}},
-            "grid": {"controller": list(LAWS), "design": {"model": ["paper", "identified"]}},
-            "random": {"samples": samples,
-                       "model": {"mass_scale": {"uniform": [0.8, 1.2]},
-                                 "tyre_friction": {"uniform": [0.7, 1.3], "relative": True},
-                                 "armature": {"uniform": [0.8, 1.2], "relative": True}},
-                       "friction": {"compensation_v": {"uniform": [0.7, 1.3], "relative": True}},
-                       "battery": {"v_open": {"uniform": [11.8, 12.7]}, "r_internal": {"uniform": [0.05, 0.3]}}}}
+def full_spec() -> dict:
+    """The full study, experiments/sweeps/robustness.toml, as a dict."""
+    return read_toml(SPEC_TOML)[0]
+
+
+def population_spec(samples: int = SAMPLES_REPORT) -> dict:
+    """The report's population: the full study (experiments/sweeps/robustness.toml) with ``samples`` robots
+    and no stored traces."""
+    doc = full_spec()
+    doc["sweep"]["traces"] = False
+    doc["random"]["samples"] = samples
+    return doc
+
+
+def _distributions(doc: dict) -> str:
+    """The random table of a spec in words: 'model.mass_scale x U(0.8, 1.2), ...'."""
+    def flat(t, pre=""):
+        for k, v in t.items():
+            if isinstance(v, dict) and not ({"uniform", "normal", "loguniform"} & set(v)):
+                yield from flat(v, f"{pre}{k}.")
+            elif isinstance(v, dict):
+                (kind, args), = [(d, v[d]) for d in ("uniform", "normal", "loguniform") if d in v]
+                letter = {"uniform": "U", "normal": "N", "loguniform": "logU"}[kind]
+                yield f"{pre}{k} {'x ' if v.get('relative') else ''}{letter}({args[0]:g}, {args[1]:g})"
+    return ", ".join(flat({k: v for k, v in doc["random"].items() if k != "samples"}))
 
 
 def _runs(doc: dict) -> list[dict]:
@@ -145,7 +168,7 @@ def delay_numbers(rows: list[dict]) -> dict:
         d = [r["loop.delay"] for r in g]
         ov = [r["overshoot_pct_left"] for r in g]
         um = [r["max_abs_input_v_left"] for r in g]
-        first = next((x for x, o, u in zip(d, ov, um) if o > BANDS["overshoot_pct"] or u > 1.2 * um[0]), None)
+        first = next((x for x, o, u in zip(d, ov, um) if o > BANDS["overshoot_pct"] or u > INPUT_RISE_MAX * um[0]), None)
         out[key] = {"delay_s": d, "overshoot_pct": ov, "max_abs_input_v": um, "first_degraded_delay_s": first}
     return out
 
@@ -201,13 +224,15 @@ def robustness_section(out_dir: Path, samples: int = SAMPLES_REPORT, executor: s
     dly = run_delay(executor)
     pn, dn = population_numbers(pop), delay_numbers(dly)
     f1, f2 = _fig_population(figdir, pop), _fig_delay(figdir, dn)
+    full = full_spec()
+    delays = ", ".join(f"{SHORT[k]} {1e3 * v:g} ms" for k, v in PIC32_DELAY_S.items())
     L = ["## Robustness on the robot's hardware", "",
-         f"{samples} robots drawn once and met by every law (common random numbers): mass x U(0.8, 1.2), gear and "
-         "tyre friction x U(0.7, 1.3), armature x U(0.8, 1.2), a battery of U(11.8, 12.7) V behind U(0.05, 0.3) "
-         "ohm; each law with its PIC32 iteration time as computation delay (PID 1 ms, GPC 6.7 ms, LQ-MPC and the "
-         "coupled law 4 ms), designed from the paper's model (Eq. 5) or from a model identified on that robot "
-         "(`design.model = \"identified\"`). Left wheel, 1 rad step; bands: rise within 0.08 s of the paper, "
-         "overshoot <= 2 %, max |u| within 20 %, final error <= 2 counts. The full study (100 robots) is "
+         f"{samples} robots drawn once and met by every law (common random numbers): {_distributions(full)}; each "
+         f"law with its PIC32 iteration time as computation delay ({delays}), designed from the paper's model "
+         "(Eq. 5) or from a model identified on that robot (`design.model = \"identified\"`). Left wheel, 1 rad "
+         f"step; bands: rise within {BANDS['rise_time_s']:g} s of the paper, overshoot <= {BANDS['overshoot_pct']:g} "
+         f"%, max |u| within {100 * BANDS['max_abs_input_v']:g} %, final error <= {BANDS['final_error_counts']:g} "
+         f"counts. The full study ({full['random']['samples']} robots) is "
          "`wmr-sim sweep experiments/sweeps/robustness.toml`.", "",
          "| law | design | runs (failed) | rise [s] median (5-95 %) | overshoot [%] | max \\|u\\| [V] | "
          "final error [counts] | inside all bands [%] |",
@@ -228,28 +253,31 @@ def robustness_section(out_dir: Path, samples: int = SAMPLES_REPORT, executor: s
     worst = min((k for k in pn if pn[k]["inside_all_pct"] is not None), key=lambda k: pn[k]["inside_all_pct"])
     L += [f"Most often inside every band: {best.replace('/', ', ')} design ({pn[best]['inside_all_pct']:.0f} % of "
           f"the robots); least often: {worst.replace('/', ', ')} design ({pn[worst]['inside_all_pct']:.0f} %).", ""]
+    at = f"{1e3 * DELAYS_S[0]:g} / {1e3 * DELAY_MID_S:g} / {1e3 * DELAYS_S[-1]:g}"
     L += ["### Computation delay", "",
-          "The nominal robot, each law with a computation delay from 0 to 9.9 ms (the period is 10 ms), with and "
-          "without `delay_comp` (the law designed on the model with that delay):", "",
+          f"The nominal robot, each law with a computation delay from {1e3 * DELAYS_S[0]:g} to "
+          f"{1e3 * DELAYS_S[-1]:g} ms (the period is {1e3 * TS:g} ms), with and without `delay_comp` (the law "
+          "designed on the model with that delay):", "",
           f"![computation delay](figures/{f2})", "",
-          "| law | overshoot [%] at 0 / 4 / 9.9 ms | max \\|u\\| [V] at 0 / 4 / 9.9 ms | first delay out of the "
-          "overshoot band or +20 % input |", "|---|---|---|---|"]
+          f"| law | overshoot [%] at {at} ms | max \\|u\\| [V] at {at} ms | first delay out of the overshoot band "
+          f"or +{100 * (INPUT_RISE_MAX - 1):.0f} % input |", "|---|---|---|---|"]
     for key, v in dn.items():
-        i4 = v["delay_s"].index(0.004)
+        i4 = v["delay_s"].index(DELAY_MID_S)
         fd = v["first_degraded_delay_s"]
         L.append(f"| {key} | {v['overshoot_pct'][0]:.2f} / {v['overshoot_pct'][i4]:.2f} / {v['overshoot_pct'][-1]:.2f} "
                  f"| {v['max_abs_input_v'][0]:.2f} / {v['max_abs_input_v'][i4]:.2f} / {v['max_abs_input_v'][-1]:.2f} "
-                 f"| {'none up to 9.9 ms' if fd is None else f'{1e3 * fd:g} ms'} |")
+                 f"| {f'none up to {1e3 * DELAYS_S[-1]:g} ms' if fd is None else f'{1e3 * fd:g} ms'} |")
     deg = {k: v["first_degraded_delay_s"] for k, v in dn.items() if not k.endswith("+comp")}
     firsts = sorted((d, k) for k, d in deg.items() if d is not None)
     pic = {law: PIC32_DELAY_S[law] for law in ("pid", "gpc", "lqmpc")}
     ok_at_pic = [law for law in pic if deg[law] is None or deg[law] > pic[law]]
     L += ["", ("First to degrade as the delay grows: " + ", ".join(f"{k} at {1e3 * d:g} ms" for d, k in firsts) + ".")
           if firsts else "No law leaves the bands below one period of delay.",
-          f"At the paper's own PIC32 timings, the laws that keep their overshoot within 2 % and their peak input "
-          f"within +20 % of the delay-free one: {', '.join(ok_at_pic) or 'none'} (of pid, gpc, lqmpc). This is what "
+          f"At the paper's own PIC32 timings, the laws that keep their overshoot within {BANDS['overshoot_pct']:g} % "
+          f"and their peak input within +{100 * (INPUT_RISE_MAX - 1):.0f} % of the delay-free one: "
+          f"{', '.join(ok_at_pic) or 'none'} (of {', '.join(pic)}). This is what "
           "the testbed predicts for the paper's robot: the iteration times it measured on the PIC32 "
-          + ("do not take its laws out of these bands on the 1 rad step." if len(ok_at_pic) == 3 else
+          + ("do not take its laws out of these bands on the 1 rad step." if len(ok_at_pic) == len(pic) else
              "take the others out of these bands."),
           "The PID's tuning (Table 3) uses no model: its two design rows are the same law.", ""]
     return L, jsonable({"population": pn, "delay": dn, "samples": samples, "figures": [f"figures/{f1}",

@@ -82,7 +82,14 @@ def test_section_writes_its_figures_and_text(section, tmp_path, monkeypatch):
                                                               for d in ("paper", "identified")}
 
 
-def test_the_shipped_full_study_parses_to_800_runs():
-    from wmr_sim.sweep import expand, load_spec
-    runs = expand(load_spec(ROOT / "experiments" / "sweeps" / "robustness.toml"))
-    assert len(runs) == 800
+def test_the_shipped_full_study_is_the_reports_population_with_more_robots():
+    """The full study expands to laws x designs x robots, and the report's population is that same spec
+    (same laws, designs, delays, distributions and seed) with fewer robots: the two cannot drift apart."""
+    from experiments import robustness as rb
+    from wmr_sim.sweep import expand, load_spec, parse_spec
+    full = expand(load_spec(ROOT / "experiments" / "sweeps" / "robustness.toml"))
+    doc = rb.full_spec()
+    assert len(full) == len(rb.LAWS) * len(doc["grid"]["design"]["model"]) * doc["random"]["samples"] == 800
+    small = expand(parse_spec(rb.population_spec(3), source="small"))
+    first = [r["config"] for r in full if r["config"]["sample"] < 3]
+    assert [r["config"] for r in small] == first
