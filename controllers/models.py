@@ -11,9 +11,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import expm
+
+if TYPE_CHECKING:            # annotations only: python-control is imported where a law is designed
+    import control as ct
 
 #: Identified gain from voltage to wheel speed [rad/s/V]; Eq. (5).
 K_PAPER = 1.715

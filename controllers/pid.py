@@ -9,12 +9,16 @@ Syst., section 4, Eqs. (6)-(7), Table 3, Fig. 8.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .base import Controller, saturate
 from .errors import check_bool, check_real
 from .models import TS_PAPER, DiscreteModel, black_box_tf, discretise
+
+if TYPE_CHECKING:            # annotations only: python-control is imported where a law is designed
+    import control as ct
 
 __all__ = ["PID", "PID_DEFAULTS", "pid_tf", "pid_loop", "pid_phase_margin", "nichols_chart"]
 

@@ -46,10 +46,9 @@ import controllers  # noqa: E402
 from controllers.models import K_PAPER, TAU_PAPER, black_box_tf, discretise  # noqa: E402
 from wmr_sim.identify import SAMPLE_PERIOD, identify  # noqa: E402
 from wmr_sim.loop import Trace  # noqa: E402
-from wmr_sim.run import PAPER_STEP, SIDES, TS, RunDef, build_plant, simulate, trace_metrics  # noqa: E402
-from wmr_sim.run import wheel as run_wheel  # noqa: E402
+from wmr_sim.run import PAPER_STEP, TS, RunDef, build_plant, simulate  # noqa: E402
 from wmr_sim.run.simulate import STEP_METRICS  # noqa: E402
-from wmr_sim.metrics import overshoot_pct  # noqa: E402
+from wmr_sim.metrics import overshoot_pct, step_metrics  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 
 from .paper import CONTROLLER_LABELS, MCAS_ROWS_NC40, PID_PHASE_MARGIN_DEG, TABLE4  # noqa: E402
@@ -110,7 +109,8 @@ def _run(name: str, params: dict | None = None, plant: str = "linear", *, on=Non
 
 
 def _metrics(tr: Trace, t0: float = STEP["t0"], wheel: int = 0) -> dict:
-    m = run_wheel(trace_metrics(tr, t0), SIDES[wheel])
+    """The step metrics of one wheel (:func:`wmr_sim.metrics.step_metrics`, as Table 4 reports them)."""
+    m = step_metrics(tr.t, tr.ref[:, wheel], tr.y[:, wheel], tr.u[:, wheel], t0)
     return {k: m[k] for k in STEP_METRICS}
 
 

@@ -108,8 +108,6 @@ def test_the_trailing_odometers_hold_the_robot_from_tipping_back():
     """The trailing odometers are the frame's only rear support (the caster is 130 mm ahead, the centre of mass
     20 mm ahead of the axle): on Fig. 16's 30 rad step at 12 V the motors' reaction pitches the frame nose-up.
     With them on the axle line the robot rears up past 45 degrees; as modelled it pitches by a few degrees."""
-    import mujoco
-
     from wmr_sim.run import build_plant
 
     def peak_pitch(keys):

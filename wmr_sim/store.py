@@ -157,18 +157,6 @@ def jsonable(x):
     return x
 
 
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
 def write_json(path: str | os.PathLike, obj) -> None:
     """Write ``obj`` as indented JSON, atomically."""
     atomic_write_text(path, json.dumps(jsonable(obj), indent=2, sort_keys=False) + "\n")
@@ -199,7 +187,7 @@ def trace_to_npz_bytes(trace, compress: bool = False) -> bytes:
         a = getattr(trace, name, None)
         if a is not None:
             arrays[name] = np.asarray(a)
-    arrays["meta_json"] = np.array(json.dumps(trace.meta, sort_keys=True, default=_json_default))
+    arrays["meta_json"] = np.array(json.dumps(jsonable(trace.meta), sort_keys=True, allow_nan=False))
     if getattr(trace, "body_names", ()):
         arrays["body_names"] = np.array(list(trace.body_names), dtype=str)
     buf = io.BytesIO()

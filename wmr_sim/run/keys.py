@@ -449,7 +449,7 @@ def lookup(path: str, where: str, aliases: dict | None = None) -> Param:
     if path in P:
         return model_param(path) if path.startswith("model.") else P[path]
     owner = tuning_owner(path, controller_names(aliases))
-    if owner is None and ":" in path.split(".", 1)[0] + path:
+    if owner is None and ":" in path:
         # module:Class.param: the controller part is everything before the last dot after the ':'
         head, _, key = path.rpartition(".")
         if ":" in head:

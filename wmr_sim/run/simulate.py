@@ -345,7 +345,7 @@ def controller_params(ctrls, rd=None) -> dict:
     return {**controllers.defaults(rd.controller_ref), **rd.tuning}
 
 
-def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
+def trace_metrics(tr, rd) -> dict:
     """Every metric of one run (:data:`METRIC_NAMES`), flat, from its trace.
 
     Per wheel: the step-response metrics of :func:`wmr_sim.metrics.step_metrics`
@@ -356,8 +356,8 @@ def trace_metrics(tr, rd, count_rad: float | None = None) -> dict:
     voltage. Per run: QP fallbacks and the final pose.
     """
     from ..metrics import step_metrics
-    t0 = rd.t0 if hasattr(rd, "t0") else float(rd)
-    cr = tr.meta.get("count_rad", 0.0) if count_rad is None else count_rad
+    t0 = rd.t0
+    cr = tr.meta.get("count_rad", 0.0)
     out = {}
     for j, side in enumerate(SIDES):
         try:

@@ -25,6 +25,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ..run import RunDef, canonical_json
+from ..store import jsonable
 from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_controllers, build_plant,  # noqa: F401
                             controller_params, is_noisy, make_edit, simulate, trace_metrics, tuning)
 
@@ -105,7 +106,8 @@ def run_one(run: dict, traces: bool = True, compress: bool = False) -> dict:
         rd = RunDef.from_keys(cfg, checked=True)
         plant, pkey = _plant_for(rd)
         ctrls, ckey = _controllers_for(rd)
-        row["controller_params_json"] = json.dumps(controller_params(ctrls), sort_keys=True, default=str)
+        row["controller_params_json"] = json.dumps(jsonable(controller_params(ctrls)), sort_keys=True, default=str,
+                                                   allow_nan=False)
         tr = simulate(rd, plant=plant, controllers=ctrls)
         tr.meta.update({"run_id": run["run_id"], "config": cfg})
         row.update(trace_metrics(tr, rd))
