@@ -544,3 +544,28 @@ def test_a_sweep_and_a_check_refuse_what_run_refuses(keys, words):
         msgs.append(str(e.value))
     for m in msgs:
         assert all(w in m for w in words), m
+
+
+def test_undeclared_tunings_drawn_at_random_get_the_type_of_their_values(tmp_path, monkeypatch):
+    """An outside law's tunings it does not declare: a choice of strings is a string column, a randint an
+    integer column, a uniform draw a float column (a choice of strings used to crash the store)."""
+    import pyarrow.parquet as pq
+
+    from experiments.cli import main
+    (tmp_path / "freelaw.py").write_text(
+        "class Free:\n    preview = 1\n"
+        "    def __init__(self, model, mode='a', n=1, gain=1.0):\n        self.gain = gain\n"
+        "    def reset(self, y0=0.0, u0=0.0): pass\n"
+        "    def step(self, y, r): return self.gain * (r[0] - y)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    spec = tmp_path / "free.toml"
+    spec.write_text('[sweep]\nname = "free"\n[controllers]\nfree = "freelaw:Free"\n'
+                    '[base]\ncontroller = "free"\nplant.kind = "linear"\nsetpoint.duration = 1.0\n'
+                    '[random]\nsamples = 4\nfree.mode = { choice = ["a", "b"] }\nfree.n = { randint = [1, 3] }\n'
+                    'free.gain = { uniform = [1.0, 2.0] }\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--executor", "inline", "--quiet"]) == 0
+    t = pq.read_table(tmp_path / "o" / "runs.parquet")
+    assert str(t.schema.field("free.mode").type) == "string" and set(t["free.mode"].to_pylist()) <= {"a", "b"}
+    assert str(t.schema.field("free.n").type) == "int64"
+    assert str(t.schema.field("free.gain").type) == "double"
+    assert t["status"].to_pylist() == ["ok"] * 4

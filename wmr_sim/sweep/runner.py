@@ -248,14 +248,18 @@ def row_schema(spec: Spec):
              "choice": pa.string(), "str": pa.string(), "path_or_none": pa.string()}
 
     def any_type(path):
-        # An outside controller's undeclared tuning: the type of the values the spec gives it.
+        # An outside controller's undeclared tuning: the type of every value the spec can give it (base, grid,
+        # and a distribution's: a choice's values, a randint's integers, a real-valued draw's float).
         vals = list(spec.grid.get(path, [])) + ([spec.base[path]] if path in spec.base else [])
-        if path in spec.random or (vals and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                for v in vals)):
-            return pa.int64() if vals and all(isinstance(v, int) for v in vals) and path not in spec.random \
-                else pa.float64()
+        d = spec.random.get(path)
+        if d is not None:
+            vals += list(d.args) if d.kind in ("choice", "randint") else [0.0]
         if vals and all(isinstance(v, bool) for v in vals):
             return pa.bool_()
+        if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
+            return pa.int64()
+        if vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            return pa.float64()
         return pa.string()
     fields = [pa.field("run_id", pa.string()), pa.field("status", pa.string()), pa.field("error", pa.string()),
               pa.field("warnings", pa.string()), pa.field("controller", pa.string())]
