@@ -34,11 +34,9 @@ import math
 
 import numpy as np
 
+from .paths import arc_steps
+
 __all__ = ["dead_reckoning", "OdometryEstimator"]
-
-
-def _sinc(a):
-    return np.where(np.abs(a) < 1e-9, 1.0 - a * a / 6.0, np.sin(a) / np.where(np.abs(a) < 1e-9, 1.0, a))
 
 
 def dead_reckoning(s_left, s_right, track: float, pose0=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -46,14 +44,7 @@ def dead_reckoning(s_left, s_right, track: float, pose0=(0.0, 0.0, 0.0)) -> np.n
     sl = np.asarray(s_left, dtype=float)
     sr = np.asarray(s_right, dtype=float)
     dl, dr = np.diff(sl, prepend=sl[:1]), np.diff(sr, prepend=sr[:1])
-    ds = 0.5 * (dl + dr)
-    dpsi = (dr - dl) / track
-    psi = pose0[2] + np.cumsum(dpsi)
-    psi_prev = psi - dpsi
-    chord = ds * _sinc(0.5 * dpsi)
-    x = pose0[0] + np.cumsum(chord * np.cos(psi_prev + 0.5 * dpsi))
-    y = pose0[1] + np.cumsum(chord * np.sin(psi_prev + 0.5 * dpsi))
-    return np.column_stack([x, y, psi])
+    return np.column_stack(arc_steps(0.5 * (dl + dr), (dr - dl) / track, pose0))
 
 
 class OdometryEstimator:

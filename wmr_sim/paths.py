@@ -65,7 +65,7 @@ import numpy as np
 from .errors import ConfigError
 from .setpoints import TS, check_number
 
-__all__ = ["PlanarPath", "PathSetpoints", "figure_eight", "rounded_square", "circle", "path_setpoints",
+__all__ = ["PlanarPath", "PathSetpoints", "arc_steps", "figure_eight", "rounded_square", "circle", "path_setpoints",
            "plant_path_setpoints", "cross_track_error", "DS"]
 
 #: Arc-length grid of the paths [m] (1 mm: chord sagitta below 1e-6 m at the 2 /m curvatures used here).
@@ -124,6 +124,20 @@ class PlanarPath:
                           self.curvature, self.closed)
 
 
+def arc_steps(ds, dpsi, pose0=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Poses (x, y, heading) after each of a sequence of circular arcs, from ``pose0``.
+
+    Arc i has length ``ds[i]`` and turns by ``dpsi[i]``: exactly, its chord is ds sinc(dpsi / 2) along the
+    heading at its middle, psi + dpsi / 2. The one exact-arc integration of the project: paths are built
+    from their curvature with it and odometry dead-reckons with it (:mod:`wmr_sim.odometry`).
+    """
+    ds, dpsi = np.asarray(ds, dtype=float), np.asarray(dpsi, dtype=float)
+    psi = pose0[2] + np.cumsum(dpsi)
+    chord = ds * np.sinc(dpsi / (2 * math.pi))          # np.sinc(x) = sin(pi x) / (pi x)
+    mid = psi - dpsi / 2
+    return pose0[0] + np.cumsum(chord * np.cos(mid)), pose0[1] + np.cumsum(chord * np.sin(mid)), psi
+
+
 def _from_curvature(name: str, kappa_cells: np.ndarray, ds: float, closed: bool) -> PlanarPath:
     """Integrate a curvature profile given per grid interval (cell i = [i ds, (i+1) ds]) into a path from (0, 0, 0).
 
@@ -133,12 +147,7 @@ def _from_curvature(name: str, kappa_cells: np.ndarray, ds: float, closed: bool)
     or across the closure of a closed path).
     """
     kc = np.asarray(kappa_cells, dtype=float)
-    dpsi = kc * ds
-    psi = np.concatenate([[0.0], np.cumsum(dpsi)])
-    chord = ds * np.sinc(dpsi / (2 * math.pi))          # np.sinc(x) = sin(pi x) / (pi x)
-    mid = psi[:-1] + dpsi / 2
-    x = np.concatenate([[0.0], np.cumsum(chord * np.cos(mid))])
-    y = np.concatenate([[0.0], np.cumsum(chord * np.sin(mid))])
+    x, y, psi = (np.concatenate([[0.0], a]) for a in arc_steps(np.full(len(kc), ds), kc * ds))
     s = np.arange(len(kc) + 1) * ds
     first, last = (0.5 * (kc[0] + kc[-1]),) * 2 if closed else (kc[0], kc[-1])
     kappa = np.concatenate([[first], 0.5 * (kc[1:] + kc[:-1]), [last]])
