@@ -42,7 +42,9 @@ def test_odometry_matches_the_true_pose_over_a_lap_of_a_circle():
     _, m = _path()
     assert m["odometry_drift_m"] < 1e-3 and abs(m["odometry_heading_drift_deg"]) < 0.1, m
     _, m = _path(**{"odometer.sensor": "hinge"})
-    assert 0.010 < m["odometry_drift_m"] < 0.030, m     # MuJoCo's sliding contact, made visible (~20 mm)
+    # MuJoCo's sliding contact, made visible: a ~1 % over-count of the lap's 3.1 m and 2 pi of turn is of the
+    # order of 10-30 mm at the end (measured 19.9 mm); the band checks the order, the next test the mechanism.
+    assert 0.010 < m["odometry_drift_m"] < 0.030, m
 
 
 def test_rolling_encoders_count_the_ground_travel_in_pulses():
@@ -100,6 +102,8 @@ def test_trailing_odometers_over_count_because_the_sliding_contact_sinks():
     depth0, over0, _ = _odometer_contacts({"model.odometer_x": 0.0})
     assert depth > 10 * depth0, (depth, depth0)                  # measured ~0.3 mm against 13 um
     predicted = depth / (2 * r - depth)
+    # The prediction takes the median depth of the turn, the over-count integrates the depth as it varies
+    # (the sliding contact chatters), so they agree to tens of percent (measured 8 %), not exactly.
     assert over > 0.004 and abs(over - predicted) < 0.3 * predicted, (over, predicted)
     assert abs(over0) < 1e-3, over0
 

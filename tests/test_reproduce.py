@@ -127,7 +127,9 @@ def test_report_table4_against_the_paper(out):
     Rise time within 0.05 s, no overshoot (<= 1 %), the input benefit over PID within 5 points, and
     the ordering of the peak inputs LQ-MPC < GPC < PID; the MuJoCo rows follow the linear ones.
     """
-    from experiments.paper import TABLE4
+    # The paper's Table 4, typed from the paper (tests/test_step_response.py checks the code's copy against it).
+    TABLE4 = {"pid": {"rise_time_s": 0.51}, "gpc": {"rise_time_s": 0.33, "input_benefit_pct": 74.0},
+              "lqmpc": {"rise_time_s": 0.34, "input_benefit_pct": 80.0}}
     res = json.loads((out / "results.json").read_text())
     lin = res["table4"]["linear"]["rows"]
     for name, paper in TABLE4.items():

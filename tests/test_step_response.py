@@ -22,6 +22,15 @@ PAPER = {"pid": (0.51, 12.0, None), "gpc": (0.33, 3.1, 74.0), "lqmpc": (0.34, 2.
 CONTROLLERS = list(PAPER)
 
 
+def test_the_codes_copy_of_table4_is_the_papers():
+    """experiments.paper.TABLE4 (what the report and the figures compare against) holds the paper's values."""
+    from experiments.paper import TABLE4
+    assert set(TABLE4) == set(PAPER)
+    for name, (rise, umax, benefit) in PAPER.items():
+        assert TABLE4[name]["rise_time_s"] == rise and TABLE4[name]["max_abs_input_v"] == umax
+        assert TABLE4[name]["input_benefit_pct"] == benefit
+
+
 @pytest.fixture(scope="module")
 def table():
     from experiments.table4 import table4
