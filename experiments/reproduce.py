@@ -233,7 +233,8 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
         path_lines, results["path_following"] = pathfollow_section(out)
         bar.update(1)
         if rrd:
-            results["combined_recordings"] = _combine_recordings(out, recdir)
+            written = [r["recording"] for r in corner.values()] + list(results["beyond"]["beyond_paths"]["recordings"])
+            results["combined_recordings"] = _combine_recordings(out, recdir, written)
     pm = controllers.pid_phase_margin()
     pmc = controllers.pid_phase_margin(continuous=True)
     nc40 = controllers.build("lqmpc", {"nc": 40, "constrained": True}).params["mcas_rows"]
@@ -253,12 +254,13 @@ def reproduce(out: str | Path = "out", rrd: bool = True, timestep: float | None 
     return results
 
 
-def _combine_recordings(out: Path, recdir: Path) -> dict:
-    """One recording per manoeuvre with every law's run side by side (cornering, each path)."""
+def _combine_recordings(out: Path, recdir: Path, written: list[str]) -> dict:
+    """One recording per manoeuvre with every law's run side by side (cornering, each path), from the
+    recordings this run wrote (``written``, relative to ``out``; not whatever else lies in the folder)."""
     from wmr_sim.recording import merge_recordings
     done = {}
     for stem in ("cornering", "path_eight", "path_square"):
-        files = sorted(p for p in recdir.glob(f"{stem}_*.rrd") if not p.stem.endswith("_all"))
+        files = sorted(out / w for w in written if Path(w).stem.startswith(stem + "_"))
         if len(files) > 1:
             path, _ = merge_recordings(files, recdir / f"{stem}_all.rrd",
                                        labels=[p.stem[len(stem) + 1:] for p in files])
@@ -331,8 +333,9 @@ def _report(results, figs, lin, mj, half, nudged, ident, corner, man, pm, pmc, n
     if rrd:
         L += ["Replay a manoeuvre in the rerun viewer: `wmr-sim replay recordings/cornering_gpc.rrd` "
               "(or `--web` for the web viewer on 127.0.0.1); every law side by side in one scene: "
-              "`wmr-sim replay recordings/cornering_all.rrd` (also `path_eight_all.rrd`, `path_square_all.rrd`).",
-              ""]
+              f"`wmr-sim replay {results['combined_recordings']['cornering']['file']}` (also "
+              + ", ".join(f"`{Path(v['file']).name}`" for k, v in results["combined_recordings"].items()
+                          if k != "cornering") + ").", ""]
     L += ["## Reproducibility", "",
           "The same configuration gives bit-identical traces (tests/test_reproduce.py runs the experiments "
           "twice and compares them); no number in this report depends on the wall clock; noise is drawn "
