@@ -113,8 +113,8 @@ STICTION_STEP = {"t0": 0.5, "duration": 3.5}
 REACH_COUNTS = 2.0
 REST_WINDOW = 1.5
 # Path section.
-#: The paths driven (their one home: wmr_sim.paths.NAMED).
-PATHS = {k: paths.NAMED[k] for k in ("eight", "square")}
+#: The paths driven, by their names in wmr_sim.paths.NAMED (the runs' setpoint.path).
+PATHS = ("eight", "square")
 #: The paths' speed profile: the run keys' defaults (path.*), 0.5 s of rest first.
 PATH_T0 = 0.5
 PATH_LIMITS = {**{k: parameters()[f"path.{k}"].default for k in ("v_max", "a_max", "a_lat")}, "t0": PATH_T0,
