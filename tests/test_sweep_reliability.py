@@ -184,7 +184,8 @@ LONG_BATCHES = _spec("long", 2, 40, 'controller = "gpc"\nsetpoint = { kind = "st
 
 
 def _ready_workers(pid: int) -> int:
-    """Worker processes of ``pid`` that ignore SIGINT, i.e. whose initializer (worker_init) has run (Linux /proc)."""
+    """Worker processes of ``pid`` that ignore SIGINT, i.e. whose initializer (worker_init) has run (Linux /proc):
+    until then they only hold it blocked, inherited from the spawn."""
     n = 0
     for d in os.listdir("/proc"):
         if not d.isdigit():
@@ -268,3 +269,27 @@ def test_first_ctrl_c_while_local_workers_start_still_stores_the_running_batches
     assert proc.returncode == 130, err
     assert "lost a batch" not in err, err
     assert len(_rows(out)) == 8                          # both batches were running: both finish, stored
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
+def test_a_ctrl_c_while_local_workers_are_spawned_reaches_the_parent_and_not_the_worker():
+    """The window in which local workers are spawned: a Ctrl-C there is handled by the parent's handler
+    (it was ignored before, and a sweep interrupted then ran to its end with exit 0, as CI saw once), and a
+    process started there inherits SIGINT blocked, so it cannot die of it before worker_init runs."""
+    from wmr_sim.sweep.runner import _sigint_held
+    seen = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    try:
+        with _sigint_held():
+            child = subprocess.run([sys.executable, "-c", "print(open('/proc/self/status').read())"],
+                                   capture_output=True, text=True, check=True).stdout
+            os.kill(os.getpid(), signal.SIGINT)
+        t = time.monotonic()
+        while not seen and time.monotonic() - t < 5:
+            time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert seen == [signal.SIGINT]
+    blocked = int(re.search(r"SigBlk:\s+([0-9a-f]+)", child).group(1), 16)
+    assert blocked & (1 << (signal.SIGINT - 1))
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())   # unblocked after the window

@@ -78,8 +78,32 @@ def parse_executor(text: str) -> tuple[str, str | None]:
 
 
 @contextlib.contextmanager
+def _sigint_held():
+    """Spawn local workers with SIGINT blocked: a process inherits the mask of the thread that starts it,
+    so a Ctrl-C that reaches a worker before its initializer runs cannot kill it (worker_init ignores
+    SIGINT, which discards a pending one, then unblocks it). The parent's handler stays in place: a
+    Ctrl-C meanwhile is handled by it, at once or when this block ends, never lost. (Ignoring SIGINT in
+    the parent instead lost a Ctrl-C sent while a worker was being spawned: that sweep ran to its end
+    and exited 0.) Where signals cannot be blocked, SIGINT is ignored while the workers are spawned."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if not hasattr(signal, "pthread_sigmask"):
+        with _sigint_ignored():
+            yield
+        return
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
 def _sigint_ignored():
-    """Ignore SIGINT while worker processes are spawned: they inherit it, so Ctrl-C reaches the parent only."""
+    """Ignore SIGINT while a dask LocalCluster starts its worker processes, which it does from its own
+    threads, so a blocked mask in this one would not reach them: they inherit the ignored SIGINT. A
+    Ctrl-C during the cluster's start is lost (press it again)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -114,10 +138,10 @@ class _Local:
                                            initializer=worker_init)
 
     def submit(self, fn, *args):
-        # The first submit spawns the workers: they must start with SIGINT ignored, or a Ctrl-C that
-        # arrives before worker_init runs kills them and every batch in flight is lost (the parent
-        # handles Ctrl-C and lets running batches finish).
-        with _sigint_ignored():
+        # A submit can spawn a worker: it must start with SIGINT held back, or a Ctrl-C that arrives
+        # before worker_init runs kills it and every batch in flight is lost (the parent handles
+        # Ctrl-C and lets running batches finish).
+        with _sigint_held():
             return self.pool.submit(fn, *args)
 
     def close(self, abort: bool = False):

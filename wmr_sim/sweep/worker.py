@@ -141,7 +141,9 @@ def run_batch(runs: list[dict], traces: bool = True, compress: bool = False) -> 
 def worker_init() -> None:
     """Initializer of local worker processes: Ctrl-C goes to the parent only; warm the imports."""
     import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # also discards a Ctrl-C held back since the spawn
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})   # held by the parent's _sigint_held
     import controllers  # noqa: F401
     import mujoco  # noqa: F401
 
