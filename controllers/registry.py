@@ -197,18 +197,21 @@ def infer_value(value):
 
 
 def parse_value(param: str, value, kind: str, choices=None):
-    """Convert one value, possibly a CLI string (``"28"``, ``"0.045"``, ``"true"``, ``"none"``).
+    """Convert one value, possibly text (``"28"``, ``"0.045"``, ``"true"``, ``"none"``): the one grammar
+    of a typed value written as text, used by :func:`parse_params` and by ``--set``/``--param``
+    (``wmr_sim.run.keys.parse_text``), so the Python API and the CLI accept the same strings.
 
-    Non-string values are returned unchanged (they are range-checked by the
-    controller). A "choice" must be one of ``choices`` (matched case-insensitively).
-    Raises :class:`TuningError` naming ``param``.
+    Text is read as its typed counterpart in a TOML spec would be: an ``int`` is an integer literal
+    (``"20.0"`` is refused, as ``ny = 20.0`` is), a ``real`` a finite number, a ``bool`` ``true`` or
+    ``false`` (any case), a ``real_or_none`` a finite number or ``none`` (any case), and a
+    ``choice``/``solver`` one of its values as listed. Non-string values are returned unchanged (the
+    controller checks them). Raises :class:`TuningError` naming ``param``.
     """
-    if kind == "choice":
-        allowed = tuple(choices or ())
-        s = value.strip().lower() if isinstance(value, str) else value
-        if s not in allowed:
-            raise TuningError(f"{param}: expected one of {allowed}, got {value!r}")
-        return s
+    if kind in ("choice", "solver"):
+        allowed = tuple(SOLVERS if kind == "solver" else (choices or ()))
+        if not isinstance(value, str) or value.strip() not in allowed:
+            raise TuningError(f"{param}: expected one of {list(allowed)}, got {value!r}")
+        return value.strip()
     if kind == "str":
         if not isinstance(value, str):
             raise TuningError(f"{param}: expected a string, got {value!r} ({type(value).__name__})")
@@ -217,28 +220,23 @@ def parse_value(param: str, value, kind: str, choices=None):
         return value
     s = value.strip()
     if kind == "bool":
-        return check_bool(param, s)
-    if kind == "solver":
-        if s.lower() not in SOLVERS:
-            raise TuningError(f"{param}: expected one of {SOLVERS}, got {value!r}")
-        return s.lower()
-    if kind == "real_or_none" and s.lower() in ("none", "null", "", "inf"):
+        if s.lower() not in ("true", "false"):
+            raise TuningError(f"{param}: expected true or false, got {value!r} (str)")
+        return s.lower() == "true"
+    if kind == "real_or_none" and s.lower() == "none":
         return None
     if kind == "int":
         try:
             return int(s)
         except ValueError:
-            try:
-                f = float(s)
-            except ValueError:
-                raise TuningError(f"{param}: expected an integer, got {value!r} (str)") from None
-            return check_int(param, f)
+            raise TuningError(f"{param}: expected an integer, got {value!r} (str)") from None
     try:
         f = float(s)
     except ValueError:
-        raise TuningError(f"{param}: expected a finite real number, got {value!r} (str)") from None
+        f = math.nan
     if not math.isfinite(f):
-        raise TuningError(f"{param}: expected a finite real number, got {value!r}")
+        what = "a finite number or \"none\"" if kind == "real_or_none" else "a finite number"
+        raise TuningError(f"{param}: expected {what}, got {value!r} (str)")
     return f
 
 

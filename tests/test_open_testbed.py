@@ -95,6 +95,35 @@ def test_param_values_are_parsed_int_float_bool_string():
     assert isinstance(infer_value("3"), int)
 
 
+#: (tuning, text, what it reads as, or REFUSED), written from the grammar docs/controllers.md states:
+#: text reads as the typed value a TOML spec would give, so an int is an integer literal.
+REFUSED = "refused"
+TEXT_GRAMMAR = [("ny", "20", 20), ("ny", " 20 ", 20), ("ny", "20.0", REFUSED), ("ny", "2e1", REFUSED), ("ny", "x", REFUSED),
+                ("lam", "0.5", 0.5), ("lam", "1", 1.0), ("lam", "1e400", REFUSED), ("lam", "nan", REFUSED), ("lam", "", REFUSED),
+                ("constrained", "true", True), ("constrained", "False", False), ("constrained", "yes", REFUSED),
+                ("constrained", "1", REFUSED), ("dumax", "none", None), ("dumax", "None", None),
+                ("dumax", "0.5", 0.5), ("dumax", "inf", REFUSED), ("dumax", "null", REFUSED),
+                ("solver", "osqp", "osqp"), ("solver", "OSQP", REFUSED), ("solver", "cvx", REFUSED)]
+
+
+@pytest.mark.parametrize("key,text,expected", TEXT_GRAMMAR)
+def test_the_python_api_and_set_read_tuning_text_alike(key, text, expected):
+    """One grammar: ``build("gpc", {key: text})`` and ``--set gpc.key=text`` accept the same text and read it
+    as the same value (they were two parsers: the API took "20.0" for an int that --set refused)."""
+    import controllers
+    from wmr_sim.errors import ConfigError
+    from wmr_sim.run.keys import lookup, parse_text
+    if expected == REFUSED:
+        with pytest.raises(controllers.errors.TuningError, match=key):
+            controllers.parse_params("gpc", {key: text})
+        with pytest.raises(ConfigError, match=f"gpc.{key}"):
+            parse_text(lookup(f"gpc.{key}", "--set"), text, f"--set gpc.{key}")
+        return
+    api = controllers.parse_params("gpc", {key: text})[key]
+    cli = parse_text(lookup(f"gpc.{key}", "--set"), text, f"--set gpc.{key}")
+    assert api == cli == expected and type(api) is type(cli) is type(expected)
+
+
 @pytest.mark.parametrize("argv,words", [
     (["--controller", "no_such_module:Law"], ["no_such_module", "cannot import"]),
     (["--controller", "lqi_law:Nope"], ["lqi_law", "Nope"]),

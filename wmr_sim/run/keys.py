@@ -386,21 +386,28 @@ def _in_range(p: Param, v, where: str):
 
 
 def parse_text(p: Param, text: str, where: str):
-    """Typed value of ``text`` (from ``--set KEY=VALUE``) for parameter ``p``; ConfigError otherwise."""
-    from controllers.registry import infer_value
+    """Typed value of ``text`` (from ``--set KEY=VALUE``) for parameter ``p``; ConfigError otherwise.
+
+    The kinds a controller can declare are read by the controllers' own grammar
+    (:func:`controllers.registry.parse_value`), so ``--set gpc.ny=20`` and
+    ``build("gpc", {"ny": "20"})`` accept and refuse the same text."""
+    from controllers.errors import TuningError
+    from controllers.registry import KINDS, infer_value, parse_value
     s = text.strip()
-    if p.kind in ("choice", "str", "path_or_none") or (p.kind == "delay" and s in p.choices):
+    if p.kind in ("str", "path_or_none") or (p.kind == "delay" and s in p.choices):
         return check_value(p, s, where)
-    if p.kind == "real_or_none" and s.lower() == "none":
-        return None
-    if p.kind in ("real", "real_or_none", "delay"):
+    if p.kind in KINDS:
+        try:
+            v = parse_value(where, s, p.kind, p.choices)
+        except TuningError as exc:
+            raise ConfigError(str(exc)) from None
+        return check_value(p, v, where)
+    if p.kind == "delay":
         try:
             v = float(s)
         except ValueError:
             v = s
         return check_value(p, v, where)
-    if p.kind == "bool" and s.lower() in ("true", "false"):
-        return s.lower() == "true"
     return check_value(p, infer_value(s), where)
 
 
