@@ -105,7 +105,9 @@ class DCMotorCallback:
         mot = self.motor
         g = mot.Km / mot.R                       # torque per volt [N m/V]
         cw = mot.Km * mot.Kb / mot.R + mot.B     # back-EMF + viscous damping [N m s/rad]
-        qv, ctrl = d.qvel, d.ctrl
+        # memoryviews of MuJoCo's own buffers: indexing them reads and writes Python floats, two to three
+        # times faster than numpy scalars (this runs at every physics step).
+        qv, ctrl = memoryview(d.qvel), memoryview(d.ctrl)
         v = self.voltage
         i0, i1 = self.dofs
         a0, a1 = self.acts

@@ -253,7 +253,9 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
     u = np.zeros((n, 2))
     volt = np.zeros((n, 2))
     step_ns = np.zeros(n, dtype=np.int64)
-    y, omega, current = out.y, out.omega, out.current
+    # The per-sample reads and writes go through memoryviews (Python floats, faster than numpy scalars).
+    y, omega, current = out.views.y, out.views.omega, out.views.current
+    u_, volt_, step_ns_ = memoryview(u), memoryview(volt), memoryview(step_ns)
     supply = np.zeros(n) if stage is not None else None
     delays = np.zeros(n) if delayed else None
     overruns = 0
@@ -271,7 +273,7 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             plant.sample(out, k)
             if names:
                 plant.sample_bodies(out, k)
-            yl, yr = float(y[k, 0]), float(y[k, 1])      # Python floats: scalar laws run faster on them
+            yl, yr = y[k, 0], y[k, 1]                    # Python floats: scalar laws run faster on them
             if reference_hook is None:
                 wl, wr = rl[k:k + pl], rr[k:k + pr]
             else:
@@ -284,12 +286,13 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             else:
                 ul = cl.step(yl, wl)
                 ur = cr.step(yr, wr)
-            step_ns[k] = clock() - t0
+            dt_ns = clock() - t0
+            step_ns_[k] = dt_ns
             if not (isfinite(ul) and isfinite(ur)):
                 raise InputError(f"controller output at t = {k * control_period:.3f} s: expected finite "
                                  f"voltages, got left={ul!r}, right={ur!r}; nothing was sent to the motors")
-            u[k, 0] = ul
-            u[k, 1] = ur
+            u_[k, 0] = ul
+            u_[k, 1] = ur
             vl, vr = ul, ur
             if ff:
                 wl, wr = omega[k, 0], omega[k, 1]
@@ -298,13 +301,13 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             vl = umax if vl > umax else (-umax if vl < -umax else vl)
             vr = umax if vr > umax else (-umax if vr < -umax else vr)
             if stage is not None:
-                vl, vr, supply[k] = stage.deliver(vl, vr, float(current[k, 0]), float(current[k, 1]))
-            volt[k, 0] = vl
-            volt[k, 1] = vr
+                vl, vr, supply[k] = stage.deliver(vl, vr, current[k, 0], current[k, 1])
+            volt_[k, 0] = vl
+            volt_[k, 1] = vr
             if dist is not None:
                 plant.set_disturbance(dist[k, 0], dist[k, 1])
             if delayed:
-                d = step_ns[k] * 1e-9 * cpu_scale if measured else d_fixed
+                d = dt_ns * 1e-9 * cpu_scale if measured else d_fixed
                 if d >= control_period:
                     overruns += 1
                     d = control_period        # the deadline is missed: the voltage waits for the next sample

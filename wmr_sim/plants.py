@@ -51,6 +51,17 @@ class Sample:
         self.current = np.zeros((n, 2))
         self.energy = np.zeros((n, 2))
         self.pose = np.zeros((n, 3))
+        #: memoryviews of the same arrays, for the per-sample writes of the hot path (Python floats,
+        #: faster than numpy scalar indexing); ``views.y[k, j]`` is ``y[k, j]``.
+        self.views = _Views(self)
+
+
+class _Views:
+    __slots__ = ("y", "counts", "theta", "omega", "current", "energy", "pose")
+
+    def __init__(self, s: Sample):
+        for name in self.__slots__:
+            setattr(self, name, memoryview(getattr(s, name)))
 
 
 class Plant(ABC):
@@ -281,6 +292,11 @@ class MujocoPlant(Plant):
         self._exact_energy = actuation == "native" or self.callback.algebraic
         self._messages: list[str] = []
         self._warn = self.data.warning.number          # live view of MuJoCo's warning counters
+        # memoryviews of MuJoCo's buffers for the per-sample reads (Python floats, no numpy scalars)
+        d = self.data
+        self._warn_mv = memoryview(self._warn)
+        self._qpos, self._qvel = memoryview(d.qpos), memoryview(d.qvel)
+        self._xpos, self._xmat = memoryview(d.xpos), memoryview(d.xmat)
         odo = params.odometer
         self._rad_per_count = odo.rad_per_count
         # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model.
@@ -360,49 +376,53 @@ class MujocoPlant(Plant):
 
     def advance(self, nstep: int) -> None:
         m, d = self.model, self.data
-        qpos = d.qpos
-        l0, r0 = qpos[self._wq[0]], qpos[self._wq[1]]
+        qpos, wq = self._qpos, self._wq
+        l0, r0 = qpos[wq[0]], qpos[wq[1]]
         mujoco.mj_step(m, d, nstep=nstep)
-        if self._warn.any():
+        if any(self._warn_mv):                  # any MuJoCo warning counted (15x cheaper than ndarray.any)
             self._check(f"t = {d.time:.3f} s")
         if self._exact_energy:
             # Integral of U i dt over the interval, exact for L = 0 (DCMotorCallback.interval_energy).
             T = nstep * self.timestep
             e = self.callback.interval_energy
-            self._energy[0] += e(self._u[0], qpos[self._wq[0]] - l0, T)
-            self._energy[1] += e(self._u[1], qpos[self._wq[1]] - r0, T)
+            self._energy[0] += e(self._u[0], qpos[wq[0]] - l0, T)
+            self._energy[1] += e(self._u[1], qpos[wq[1]] - r0, T)
 
     def sample(self, out: Sample, k: int) -> None:
-        d = self.data
-        qpos, qvel = d.qpos, d.qvel
+        qpos, qvel = self._qpos, self._qvel
+        o = out.views
         noise = self._noise
-        mot = self.params.motor
         if self._rolling:
             self._rolling_angles()
             angles = self._odo_angle
         else:
             angles = (qpos[self._oq[0]] - self._odo0[0], qpos[self._oq[1]] - self._odo0[1])
+        exact = self._exact_energy
+        if exact:
+            mot = self.params.motor
+            kb, res = mot.Kb, mot.R
         for j in (0, 1):
             a = angles[j] / self._rad_per_count
             if noise:
                 a += self._rng.normal(0.0, noise)
             c = math.floor(a + 0.5)
-            out.counts[k, j] = c
-            out.y[k, j] = c * self.count_rad
-            out.theta[k, j] = qpos[self._wq[j]] - self._wheel0[j]
+            o.counts[k, j] = c
+            o.y[k, j] = c * self.count_rad
+            o.theta[k, j] = qpos[self._wq[j]] - self._wheel0[j]
             w = qvel[self._wd[j]]
-            out.omega[k, j] = w
-            if self._exact_energy:
-                out.current[k, j] = (self._u[j] - mot.Kb * w) / mot.R   # Eq. (1), L = 0
-                out.energy[k, j] = self._energy[j]
+            o.omega[k, j] = w
+            if exact:
+                o.current[k, j] = (self._u[j] - kb * w) / res   # Eq. (1), L = 0
+                o.energy[k, j] = self._energy[j]
             else:
-                out.current[k, j] = self.callback.current[j]
-                out.energy[k, j] = self.callback.energy[j]
+                o.current[k, j] = self.callback.current[j]
+                o.energy[k, j] = self.callback.energy[j]
         r = self._rq
-        out.pose[k, 0] = qpos[r]
-        out.pose[k, 1] = qpos[r + 1]
+        pose = o.pose
+        pose[k, 0] = qpos[r]
+        pose[k, 1] = qpos[r + 1]
         qw, qx, qy, qz = qpos[r + 3], qpos[r + 4], qpos[r + 5], qpos[r + 6]
-        out.pose[k, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        pose[k, 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
     @property
     def body_names(self) -> tuple[str, ...]:
@@ -418,16 +438,16 @@ class MujocoPlant(Plant):
     # -- helpers ---------------------------------------------------------------------------
     def _frame_axes(self) -> tuple[float, float, float]:
         """Unit heading (hx, hy) of the frame's x axis on the floor, and its pitch [rad] about its y axis."""
-        r0, _, _, r3, _, _, r6, _, _ = self.data.xmat[self._fb].tolist()
+        xm, b = self._xmat, self._fb
+        r0, r3, r6 = xm[b, 0], xm[b, 3], xm[b, 6]
         c = math.hypot(r0, r3)
         return r0 / c, r3 / c, math.atan2(-r6, c)
 
     def _rolling_reset(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)     # body poses of the reset state (positions only)
-        xp = self.data.xpos
+        xp, (bl, br) = self._xpos, self._ob
         hx, hy, pitch = self._frame_axes()
-        (lx, ly), (rx, ry) = xp[self._ob[0], :2].tolist(), xp[self._ob[1], :2].tolist()
-        self._roll[:] = [lx, ly, rx, ry, hx, hy, pitch]
+        self._roll[:] = [xp[bl, 0], xp[bl, 1], xp[br, 0], xp[br, 1], hx, hy, pitch]
 
     def _rolling_angles(self) -> None:
         """Odometer angles of the ``"rolling"`` sensor, advanced from the last sample to now.
@@ -445,14 +465,13 @@ class MujocoPlant(Plant):
         # mj_step leaves the body poses of the step's start (one physics step behind qpos): recompute them
         # from qpos (positions only; the next mj_step recomputes everything itself, so the run is unchanged).
         mujoco.mj_kinematics(self.model, self.data)
-        xp = self.data.xpos
+        xp, (bl, br) = self._xpos, self._ob
         hx, hy, pitch = self._frame_axes()
         mx, my = hx + st[4], hy + st[5]
         n = math.hypot(mx, my)
         mx, my = mx / n, my / n
         dpitch = pitch - st[6]
-        lx, ly = xp[self._ob[0], :2].tolist()
-        rx, ry = xp[self._ob[1], :2].tolist()
+        lx, ly, rx, ry = xp[bl, 0], xp[bl, 1], xp[br, 0], xp[br, 1]
         ang, r = self._odo_angle, self._r_odo
         ang[0] += ((lx - st[0]) * mx + (ly - st[1]) * my) / r - dpitch
         ang[1] += ((rx - st[2]) * mx + (ry - st[3]) * my) / r - dpitch
