@@ -209,6 +209,30 @@ def test_random_draws_are_paired_reproducible_and_independent_per_parameter():
     assert expand(parse_spec(doc3))[0]["config"]["model.mass_scale"] != runs[0]["config"]["model.mass_scale"]
 
 
+def test_the_runner_takes_over_the_validating_expansion_and_a_changed_spec_is_expanded_anew(monkeypatch):
+    """parse_spec expands the spec to validate it; the first expand() takes those runs over instead of drawing
+    and checking them again (200 000 runs took 76 s of --dry-run, twice the work); a spec changed since is
+    expanded anew, and nobody else holds the runs handed over."""
+    from wmr_sim.sweep import spec as spec_mod
+    doc = {"grid": {"controller": ["pid", "gpc"]},
+           "random": {"samples": 5, "model": {"mass_scale": {"uniform": [0.8, 1.2]}}}}
+    spec = parse_spec(doc)
+    fresh = expand(parse_spec(doc))
+
+    def no_draws(*a, **k):
+        raise AssertionError("drawn again")
+    monkeypatch.setattr(spec_mod.Dist, "draw", no_draws)
+    first = expand(spec)                          # handed over: nothing drawn
+    assert first == fresh
+    with pytest.raises(AssertionError, match="drawn again"):
+        expand(spec)                              # the second expansion is computed (its own runs)
+    monkeypatch.undo()
+    spec = parse_spec(doc)
+    spec.seed = 99                                # changed after parsing: not the validated runs
+    assert [r["config"]["model.mass_scale"] for r in expand(spec)] != \
+        [r["config"]["model.mass_scale"] for r in fresh]
+
+
 def test_shipped_specs():
     smoke = load_spec(SWEEPS / "smoke.toml")
     runs = expand(smoke)

@@ -161,6 +161,13 @@ class Spec:
     text: str = ""
     #: Outside controllers' short names -> "module:Class" (the [controllers] table).
     aliases: dict = field(default_factory=dict)
+    #: parse_spec's expansion and the fields it came from, for the first expand() (parse_spec expands to
+    #: validate; the runner then takes it over instead of drawing and checking 200 000 runs again).
+    _expanded: tuple | None = field(default=None, repr=False, compare=False)
+
+    def _fingerprint(self) -> str:
+        return repr((self.name, self.seed, self.base, self.grid, self.random, self.samples, self.source,
+                     self.aliases))
 
     @property
     def controllers(self) -> list[str]:
@@ -339,7 +346,9 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
     ctrls = spec.controllers
     for table, keys in (("base", spec.base), ("grid", spec.grid), ("random", spec.random)):
         check_tuning_owners(keys, ctrls, aliases, source, table)
-    expand(spec)                  # also checks the plant/model combinations and the set points
+    # Expanding also checks the plant/model combinations and the set points; the runs are kept for the
+    # first expand() of this spec (drawing and checking 200 000 runs takes seconds).
+    spec._expanded = (spec._fingerprint(), _expand(spec))
     return spec
 
 
@@ -375,6 +384,13 @@ def expand(spec: Spec) -> list[dict]:
     [random] table and ``controllers.<name>`` for an outside controller's short
     name; anything else takes the component's default.
     """
+    kept, spec._expanded = spec._expanded, None
+    if kept is not None and kept[0] == spec._fingerprint():
+        return kept[1]          # parse_spec's own expansion, handed over once (nobody else holds it)
+    return _expand(spec)
+
+
+def _expand(spec: Spec) -> list[dict]:
     n = count_runs(spec)
     if n > RUNS_MAX:
         raise ConfigError(f"{spec.source}: {n} runs: expected at most {RUNS_MAX} in one spec (each run's "
@@ -386,10 +402,12 @@ def expand(spec: Spec) -> list[dict]:
     runs = []
     ids = {}
     ref_checked = {}
+    draws = {}       # (path, sample) -> value: the same draw for every controller and grid point
     for c in ctrls:
         axes = [(k, v) for k, v in spec.grid.items() if k != "controller" and _applies(k, c, names)]
         base = {k: v for k, v in spec.base.items() if _applies(k, c, names)}
         base["controller"] = c
+        rand = [(k, d, P.get(k)) for k, d in spec.random.items() if _applies(k, c, names)]
         if c in spec.aliases:
             base[ALIAS_PREFIX + c] = spec.aliases[c]
         for point in itertools.product(*[v for _, v in axes]) if axes else [()]:
@@ -398,9 +416,11 @@ def expand(spec: Spec) -> list[dict]:
                 cfg.update({k: v for (k, _), v in zip(axes, point)})
                 if spec.samples:
                     cfg["sample"] = s
-                    for k, d in spec.random.items():
-                        if _applies(k, c, names):
-                            cfg[k] = d.draw(spec.seed, s, P.get(k))
+                    for k, d, p in rand:
+                        v = draws.get((k, s), draws)
+                        if v is draws:
+                            v = draws[k, s] = d.draw(spec.seed, s, p)
+                        cfg[k] = v
                 check_combination(cfg, spec.source)
                 check_size(cfg, spec.source)
                 # The keys the reference reads (a path's plan also reads path.* and the robot's MJCF).
