@@ -53,6 +53,18 @@ def test_merge_refuses_a_single_file_and_a_non_recording(runs, tmp_path, capsys)
     assert "rerun recording" in err and not (tmp_path / "y.rrd").exists()
 
 
+def test_merge_refuses_a_combined_recording_instead_of_nesting_its_robots(runs, tmp_path, capsys):
+    """A combined recording merged again nested its robots under a second label (world/x/gpc/robot/...),
+    which no layout shows; it is refused with the runs it holds named."""
+    both = tmp_path / "both.rrd"
+    assert main(["replay", str(runs / "gpc.rrd"), str(runs / "lqmpc.rrd"), "--merge", str(both)]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(both), str(runs / "gpc.rrd"), "--merge", str(tmp_path / "z.rrd")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "combined recording" in err and "gpc, lqmpc" in err and str(both) in err
+    assert not (tmp_path / "z.rrd").exists() and not list(tmp_path.glob("*.tmp"))
+
+
 def test_merged_runs_keep_their_own_poses(runs):
     """The two laws' robots are different bodies in one scene: their frame poses over time differ."""
     from rerun.chunk import RrdReader

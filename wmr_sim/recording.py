@@ -301,6 +301,13 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
                     chunks = RrdReader(str(f)).stream().to_chunks()
                 except Exception as exc:                  # a truncated or foreign file
                     raise ReplayError(f"replay: {f} cannot be read as a rerun recording: {exc}") from None
+                runs_in = sorted({ep.strip("/").split("/")[1] for ep in (c.entity_path for c in chunks)
+                                  if ep.strip("/").startswith("world/") and ep.strip("/").count("/") >= 2
+                                  and ep.strip("/").split("/")[2] == "robot"})
+                if runs_in:
+                    raise ConfigError(f"replay: {f} is already a combined recording (runs {', '.join(runs_in)}); "
+                                      f"expected single-run recordings: give the runs' own files instead "
+                                      f"(reproduce writes them beside it)")
                 color = [*RUN_COLORS[i % len(RUN_COLORS)], 255]
                 geoms = set()
                 for c in chunks:
