@@ -390,9 +390,11 @@ def test_output_observer_zero_coupling_still_equals_two_siso_laws():
         yl, yr = rng.standard_normal(2)
         rl, rr = np.cumsum(rng.standard_normal((2, 19)), axis=1)
         np.testing.assert_allclose(mm.step2(yl, yr, rl, rr), (sl.step(yl, rl), sr.step(yr, rr)), atol=1e-9)
-    assert build("lqmpc-mimo", {"observer": "OUTPUT"}).observer == "output"
-    with pytest.raises(TuningError, match="observer"):
-        build("lqmpc-mimo", {"observer": "kalman"})
+    assert build("lqmpc-mimo", {"observer": "output"}).observer == "output"
+    # a choice is spelled as listed, as in --set and in a TOML spec (one grammar: tests/test_open_testbed.py)
+    for bad in ("kalman", "OUTPUT"):
+        with pytest.raises(TuningError, match=r"observer: expected one of \['output', 'input'\]"):
+            build("lqmpc-mimo", {"observer": bad})
 
 
 def test_patch_on_mujoco_coupled_default_beats_decoupled_laws():
