@@ -4,6 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+#: One odometer count of wheel angle [rad], by hand from the paper (section 2): a pulse is 0.082 mm of
+#: odometer rim (1440 pulses/rev of an 18.8 mm-radius odometer wheel), seen on the 50 mm driven wheel.
+#: The tests' reference, independent of wmr_sim.params (1.64e-3 rad).
+COUNT_RAD = 0.082e-3 / 0.05
+
 
 class PropController:
     """Plain proportional controller for plant tests (u = kp (r_k - y), saturated)."""

@@ -210,7 +210,7 @@ def test_fig14_larger_lambda_softer_input(results):
     assert all(b <= a for a, b in zip(umax, umax[1:]))
 
 
-COUNT_RAD = 0.082e-3 / 0.05      # one odometer count of wheel angle [rad]: 0.082 mm over a 0.05 m wheel
+from conftest import COUNT_RAD  # noqa: E402 - one odometer count of wheel angle [rad], by hand
 
 
 def test_fig16_constrained_not_worse_than_unconstrained(results):

@@ -17,8 +17,7 @@ from wmr_sim import setpoints
 from wmr_sim.loop import run_closed_loop
 from wmr_sim.plants import LinearPlant
 
-#: One odometer count of wheel angle [rad] (1440 pulses/rev, 18.8 mm odometer on a 50 mm wheel).
-COUNT = 1.64e-3
+from conftest import COUNT_RAD as COUNT  # noqa: E402 - one odometer count of wheel angle [rad], by hand
 
 
 class NoisyOutput:

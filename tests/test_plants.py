@@ -13,7 +13,7 @@ from wmr_sim.setpoints import ramp, step
 
 # One odometer count in wheel angle, by hand: a count is 0.082 mm of ground travel (paper, section 2);
 # the driven wheel (radius 0.05 m, Table 1 / MJCF) turns 0.082e-3 / 0.05 = 1.64e-3 rad over that distance.
-COUNT_RAD = 1.64e-3
+from conftest import COUNT_RAD  # noqa: E402 - one odometer count of wheel angle [rad], by hand
 
 
 @pytest.mark.parametrize("u", [3.0, -3.0])
