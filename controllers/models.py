@@ -119,16 +119,7 @@ def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER, delay
         raise ValueError(f"delay: expected 0 <= delay < ts = {ts:g} s, got {delay!r}")
     if delay > 0.0:
         return _discretise_delayed(G, float(ts), delay)
-    Gd = ct.c2d(G, ts, method="zoh")
-    num = np.atleast_1d(np.squeeze(Gd.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(Gd.den[0][0])).astype(float)
-    # Normalise so that a0 = 1, and express both in powers of z^-1 with equal length.
-    num, den = num / den[0], den / den[0]
-    n = len(den)
-    b = np.concatenate([np.zeros(n - len(num)), num])
-    if abs(b[0]) > 1e-14:
-        raise ValueError(f"G: expected a strictly proper model, got b0 = {b[0]:g}")
-    b[0] = 0.0
+    den, b = _carima(ct.c2d(G, ts, method="zoh"))
     A, B, C = _observability_realisation(G)
     ss = ct.c2d(ct.ss(A, B, C, 0.0), ts, method="zoh")
     return DiscreteModel(a=den, b=b, A=np.asarray(ss.A), B=np.asarray(ss.B), C=np.asarray(ss.C), ts=float(ts),
@@ -147,13 +138,21 @@ def _discretise_delayed(G, ts: float, delay: float) -> DiscreteModel:
     B = np.vstack([G0, [[1.0]]])
     C = np.hstack([Cc, [[0.0]]])
     # b(z^-1) / a(z^-1) from the augmented model: a = det(I - A z^-1), b = C adj(...) B, by python-control.
-    tf = ct.ss2tf(ct.ss(A, B, C, 0.0, ts))
-    num = np.atleast_1d(np.squeeze(tf.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(tf.den[0][0])).astype(float)
+    a, b = _carima(ct.ss2tf(ct.ss(A, B, C, 0.0, ts)))
+    return DiscreteModel(a=a, b=b, A=A, B=B, C=C, ts=ts, delay=delay, G=G)
+
+
+def _carima(Gd) -> tuple[np.ndarray, np.ndarray]:
+    """a(z^-1), b(z^-1) of Eq. (11) from a discrete SISO transfer function: a0 = 1, equal lengths, b0 = 0."""
+    num = np.atleast_1d(np.squeeze(Gd.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(Gd.den[0][0])).astype(float)
+    # Normalise so that a0 = 1, and express both in powers of z^-1 with equal length.
     num, den = num / den[0], den / den[0]
     b = np.concatenate([np.zeros(len(den) - len(num)), num])
+    if abs(b[0]) > 1e-14:
+        raise ValueError(f"G: expected a strictly proper model, got b0 = {b[0]:g}")
     b[0] = 0.0
-    return DiscreteModel(a=den, b=b, A=A, B=B, C=C, ts=ts, delay=delay, G=G)
+    return den, b
 
 
 def _observability_realisation(G: ct.TransferFunction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
