@@ -87,6 +87,32 @@ def _xy_figure(figdir: Path, traces: dict, slip) -> str:
     return fname
 
 
+def _lag_lines(mdl: dict) -> list[str]:
+    """Why open-loop cross-track ranks the laws differently from their wheel errors: a lag common to both
+    wheels keeps the robot on the path (behind schedule), what no lag explains turns it off."""
+    L = ["Open loop, the wheel laws' errors against their set points, split into a time lag common to both "
+         "wheels (the robot on its path, behind schedule) and the rest (`wheel_lag_s`, "
+         "`wheel_lag_residual_rms_rad`, true wheel angles, model robot):", "",
+         "| path | law | common lag [ms] | rest of the error, RMS [rad] | cross-track RMS [mm] |", "|---|---|---|---|---|"]
+    for path, by_law in mdl.items():
+        for law in LAWS:
+            c = by_law[law]["none"]
+            L.append(f"| {path} | {CONTROLLER_LABELS[law]} | {1e3 * c['wheel_lag_s']:.1f} | "
+                     f"{c['wheel_lag_residual_rms_rad']:.3f} | {1e3 * c['cross_track_rms_m']:.1f} |")
+    words = []
+    for p, by_law in mdl.items():
+        by_res = sorted(LAWS, key=lambda law: by_law[law]["none"]["wheel_lag_residual_rms_rad"])
+        by_ct = sorted(LAWS, key=lambda law: by_law[law]["none"]["cross_track_rms_m"])
+        names = " < ".join(CONTROLLER_LABELS[law] for law in by_res)
+        words.append(f"on the {p} the rest ranks the laws {names}, "
+                     + ("as their cross-track errors do" if by_res == by_ct else
+                        "and cross-track " + " < ".join(CONTROLLER_LABELS[law] for law in by_ct)
+                        + " (how the two wheels' errors differ over time matters too)"))
+    text = "; ".join(words)
+    L += ["", text[0].upper() + text[1:] + ".", ""]
+    return L
+
+
 def pathfollow_section(out_dir: Path, executor: str = "local"):
     """Run the study, draw its figure, return (markdown lines, results)."""
     figdir = Path(out_dir) / "figures"
@@ -98,7 +124,8 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
         robot = robot_of[r["odometer.sensor"]]
         table.setdefault(robot, {}).setdefault(r["setpoint.path"], {}).setdefault(r["controller"], {})[
             r["pose.feedback"]] = {k: r[k] for k in ("cross_track_rms_m", "final_position_error_m",
-                                                      "odometry_drift_m", "odometry_heading_drift_deg")}
+                                                      "odometry_drift_m", "odometry_heading_drift_deg",
+                                                      "wheel_lag_s", "wheel_lag_residual_rms_rad")}
     base = {"controller": "gpc", "setpoint.kind": "path", "setpoint.path": "eight", "setpoint.t0": T0,
             "pose.feedback": "odometry"}
     traces = {f"odometry feedback, {name}": simulate(RunDef.from_keys({**base, **edits}))
@@ -136,6 +163,7 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
                          f"{cell['truth']} | {1e3 * c['none']['odometry_drift_m']:.1f} |")
         L.append("")
     mdl, hng = table["model"], table["hinge sensor"]
+    L += _lag_lines(mdl)
     L += [f"![path following](figures/{f})", "",
           "On the model robot the odometry estimate ends every path within "
           f"{1e3 * max(mdl[p][law][m]['odometry_drift_m'] for p in mdl for law in LAWS for m in mdl[p][law]):.2f} "

@@ -78,3 +78,22 @@ def test_step_metrics_keys_and_paper_convention():
     assert m["settling_time_s"] == pytest.approx(TAU * (math.log(20) - math.log(1 / 0.9)), abs=1e-6)
     assert m["max_abs_input_v"] == pytest.approx(1.0)
     assert m["overshoot_pct"] == 0.0
+
+
+def test_common_lag_of_a_delayed_sinusoid_is_the_hand_formula():
+    """y = A sin(w (t - tau)) against r = A sin(w t), whole periods: by hand the least-squares lag is
+    sin(w tau) / w and the residual RMS A (1 - cos(w tau)) / sqrt(2) (metrics.common_lag's docstring)."""
+    from wmr_sim.metrics import common_lag
+    A, w, tau = 2.0, 2 * math.pi * 0.5, 0.04
+    t = np.linspace(0.0, 8.0, 800001)                  # four periods, fine enough that dr/dt is exact to 1e-9
+    r = np.column_stack([A * np.sin(w * t), -A * np.sin(w * t)])       # the wheels turning oppositely
+    y = np.column_stack([A * np.sin(w * (t - tau)), -A * np.sin(w * (t - tau))])
+    lag, res = common_lag(t, r, y)
+    assert lag == pytest.approx(math.sin(w * tau) / w, rel=1e-6)
+    assert res == pytest.approx(A * (1 - math.cos(w * tau)) / math.sqrt(2), rel=1e-3)
+    # An error of the wheels against each other that no lag explains stays in the residual whole.
+    d = 0.01 * np.sin(7 * w * t)
+    lag2, res2 = common_lag(t, r, y + np.column_stack([d, -d]))
+    assert lag2 == pytest.approx(lag, abs=1e-6)
+    assert res2 == pytest.approx(math.hypot(res, 0.01 / math.sqrt(2)), rel=2e-3)
+    assert all(math.isnan(v) for v in common_lag(t, np.ones_like(r), y))   # set points that do not move

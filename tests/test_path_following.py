@@ -229,6 +229,10 @@ def test_path_following_section(tmp_path):
                 assert set(robot[path][law]) == {"none", "odometry", "truth"}
     _, m = _path("gpc", "eight", "truth")
     assert t["model"]["eight"]["gpc"]["truth"]["cross_track_rms_m"] == m["cross_track_rms_m"]
+    _, m = _path("pid", "square", "none")
+    c = t["model"]["square"]["pid"]["none"]
+    assert (c["wheel_lag_s"], c["wheel_lag_residual_rms_rad"]) == (m["wheel_lag_s"], m["wheel_lag_residual_rms_rad"])
+    assert f"| square | PID | {1e3 * m['wheel_lag_s']:.1f} | {m['wheel_lag_residual_rms_rad']:.3f} |" in "\n".join(lines)
     assert (tmp_path / "figures" / "pathfollow_xy.png").stat().st_size > 10_000
     assert "## Path following with pose feedback" in "\n".join(lines)
 

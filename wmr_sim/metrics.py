@@ -33,10 +33,12 @@ final error
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["rise_time", "settling_time", "overshoot_pct", "max_abs_input", "input_energy",
-           "final_error", "step_metrics", "SETTLING_BAND_PAPER", "SETTLING_ORIGIN_PAPER"]
+           "final_error", "step_metrics", "common_lag", "SETTLING_BAND_PAPER", "SETTLING_ORIGIN_PAPER"]
 
 #: Settling band and origin that reproduce the settling times of the paper's Table 4.
 SETTLING_BAND_PAPER = 0.05
@@ -195,3 +197,31 @@ def step_metrics(t, r, y, u, t0: float, band: float = SETTLING_BAND_PAPER,
         "input_energy_v2s": input_energy(t, u),
         "final_error_rad": final_error(y, r_final),
     }
+
+
+def common_lag(t, r, y) -> tuple[float, float]:
+    """The time lag common to every wheel and what it leaves: ``(lag [s], residual RMS [rad])``.
+
+    ``r`` and ``y`` (shape (N, 2) or (N,)) are set points and wheel angles. The tracking error is
+    fitted, by least squares over all wheels and samples, as one pure lag tau of the set points,
+    ``y - r ~ -tau dr/dt`` (first order in tau); the residual is the error that no lag explains.
+    On a path this separates two kinds of error: wheels late by the same time keep the robot on
+    its path, behind schedule, while the residual (the wheels erring differently, e.g. where they
+    accelerate in opposite directions as the curvature changes) turns the robot off it. For
+    ``y(t) = A sin(w (t - tau))`` against ``r = A sin(w t)`` over whole periods the fit is
+    ``sin(w tau) / w`` and the residual RMS ``A (1 - cos(w tau)) / sqrt(2)``.
+    nan, nan when the set points do not move.
+    """
+    t = _as_1d("t", t)
+    r = np.asarray(r, dtype=float).reshape(len(t), -1)
+    y = np.asarray(y, dtype=float).reshape(len(t), -1)
+    if len(t) < 3 or r.shape != y.shape:
+        raise ValueError(f"r, y: expected equal shapes of N >= 3 samples, got {r.shape} and {y.shape}")
+    if not np.any(np.ptp(r, axis=0) > 0.0):
+        return math.nan, math.nan
+    w = np.gradient(r, t, axis=0)
+    ww = float(np.sum(w * w))
+    e = y - r
+    tau = -float(np.sum(e * w)) / ww
+    res = e + tau * w
+    return tau, float(np.sqrt(np.mean(res * res)))

@@ -29,7 +29,7 @@ WHEEL_METRICS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_inp
 #: Per-run metrics.
 RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_max_s", "deadline_overruns",
                "odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
-               "final_position_error_m", "final_heading_error_deg")
+               "final_position_error_m", "final_heading_error_deg", "wheel_lag_s", "wheel_lag_residual_rms_rad")
 METRIC_NAMES = tuple(f"{m}_{s}" for m in WHEEL_METRICS for s in SIDES) + RUN_METRICS
 #: The step-response metrics of one wheel (:func:`wmr_sim.metrics.step_metrics`), as Table 4 and the figures
 #: report them.
@@ -383,10 +383,12 @@ def trace_metrics(tr, rd) -> dict:
 
 
 def pose_metrics(tr) -> dict:
-    """Odometry drift (estimate against the true pose at the end) and, for a path, the tracking of the true pose."""
+    """Odometry drift (estimate against the true pose at the end) and, for a path, the tracking of the true pose
+    and the wheels' common lag (:func:`wmr_sim.metrics.common_lag`)."""
     nan = math.nan
     out = dict.fromkeys(("odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
-                         "final_position_error_m", "final_heading_error_deg"), nan)
+                         "final_position_error_m", "final_heading_error_deg", "wheel_lag_s",
+                         "wheel_lag_residual_rms_rad"), nan)
     if tr.pose_est is None:
         return out
     p = tr.pose - tr.pose[0]                          # relative to where the robot settled
@@ -404,6 +406,10 @@ def pose_metrics(tr) -> dict:
         out["final_position_error_m"] = float(math.hypot(p[-1, 0] - fin[0], p[-1, 1] - fin[1]))
         d = psi[-1] - fin[2]
         out["final_heading_error_deg"] = float(math.degrees(math.atan2(math.sin(d), math.cos(d))))
+        # The true wheel angles against the set points given: a lag common to both wheels keeps the robot on
+        # the path (behind schedule); what no lag explains turns it off the path (wmr_sim.metrics.common_lag).
+        from ..metrics import common_lag
+        out["wheel_lag_s"], out["wheel_lag_residual_rms_rad"] = common_lag(tr.t, tr.ref, tr.theta)
     return out
 
 
