@@ -101,9 +101,8 @@ def _sigint_held():
 
 @contextlib.contextmanager
 def _sigint_ignored():
-    """Ignore SIGINT while a dask LocalCluster starts its worker processes, which it does from its own
-    threads, so a blocked mask in this one would not reach them: they inherit the ignored SIGINT. A
-    Ctrl-C during the cluster's start is lost (press it again)."""
+    """Ignore SIGINT while worker processes are spawned, process-wide: they inherit the ignore whichever thread
+    spawns them (a dask LocalCluster spawns from threads of its own). A Ctrl-C meanwhile is lost."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -173,15 +172,21 @@ class _Dask:
             import dask
             # The workers' statistical profiler samples the task thread's stack every 10 ms; with a
             # Python callback in every MuJoCo step that costs 5-10 % of the run time: off.
-            with _sigint_ignored(), warnings.catch_warnings(), \
-                    dask.config.set({"distributed.worker.profile.enabled": False}):
-                # The scheduler's plain HTTP server (no dashboard with dashboard_address=None) takes
-                # 127.0.0.1:8787 or, if taken by another cluster, a free port: not worth a warning.
-                warnings.filterwarnings("ignore", message="Port .* is already in use")
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            dashboard_address=None, silence_logs=logging.ERROR)
-                self.client = Client(self.cluster)
-                self.client.wait_for_workers(n, timeout=120)
+            try:
+                # SIGINT ignored while the cluster starts: it spawns its processes from threads that already
+                # run (a blocked mask here does not reach them; tried), and they inherit the ignore.
+                with _sigint_ignored(), warnings.catch_warnings(), \
+                        dask.config.set({"distributed.worker.profile.enabled": False}):
+                    # The scheduler's plain HTTP server (no dashboard with dashboard_address=None) takes
+                    # 127.0.0.1:8787 or, if taken by another cluster, a free port: not worth a warning.
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                    self.client = Client(self.cluster)
+                    self.client.wait_for_workers(n, timeout=120)
+            except BaseException:               # a Ctrl-C or a failure while starting: leave nothing running
+                self.close(abort=True)
+                raise
             self.workers = n
             self.label = f"dask LocalCluster ({n} worker process{'es' if n > 1 else ''}) at {self.cluster.scheduler_address}"
         else:
