@@ -159,8 +159,10 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
     with atomic_path(path, suffix=".rrd") as tmp:
         rec.save(str(tmp))           # the layout (2.5 ms a file) comes with `wmr-sim replay`: write_blueprint
         try:
-            def index():
-                return [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=t)]
+            timeline = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=t)]
+
+            def index():              # built once: every series and body shares the two timelines
+                return timeline
 
             rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             pose = np.asarray(trace.pose, dtype=float)
