@@ -204,14 +204,16 @@ def parse_value(param: str, value, kind: str, choices=None):
     Text is read as its typed counterpart in a TOML spec would be: an ``int`` is an integer literal
     (``"20.0"`` is refused, as ``ny = 20.0`` is), a ``real`` a finite number, a ``bool`` ``true`` or
     ``false`` (any case), a ``real_or_none`` a finite number or ``none`` (any case), and a
-    ``choice``/``solver`` one of its values as listed. Non-string values are returned unchanged (the
-    controller checks them). Raises :class:`TuningError` naming ``param``.
+    ``choice``/``solver`` one of its values as listed. A choice given as a non-string value must be one of
+    them too; other non-string values are returned unchanged (the controller checks them). Raises
+    :class:`TuningError` naming ``param``.
     """
     if kind in ("choice", "solver"):
         allowed = tuple(SOLVERS if kind == "solver" else (choices or ()))
-        if not isinstance(value, str) or value.strip() not in allowed:
+        v = value.strip() if isinstance(value, str) else value
+        if v not in allowed:
             raise TuningError(f"{param}: expected one of {list(allowed)}, got {value!r}")
-        return value.strip()
+        return v
     if kind == "str":
         if not isinstance(value, str):
             raise TuningError(f"{param}: expected a string, got {value!r} ({type(value).__name__})")

@@ -88,8 +88,8 @@ def _xy_figure(figdir: Path, traces: dict, slip) -> str:
 
 
 def _lag_lines(mdl: dict) -> list[str]:
-    """Why open-loop cross-track ranks the laws differently from their wheel errors: a lag common to both
-    wheels keeps the robot on the path (behind schedule), what no lag explains turns it off."""
+    """The open-loop wheel errors split into a lag common to both wheels, which keeps the robot on the path
+    (behind schedule), and the rest, set beside the cross-track error."""
     L = ["Open loop, the wheel laws' errors against their set points, split into a time lag common to both "
          "wheels (the robot on its path, behind schedule) and the rest (`wheel_lag_s`, "
          "`wheel_lag_residual_rms_rad`, true wheel angles, model robot):", "",
@@ -106,8 +106,7 @@ def _lag_lines(mdl: dict) -> list[str]:
         names = " < ".join(CONTROLLER_LABELS[law] for law in by_res)
         words.append(f"on the {p} the rest ranks the laws {names}, "
                      + ("as their cross-track errors do" if by_res == by_ct else
-                        "and cross-track " + " < ".join(CONTROLLER_LABELS[law] for law in by_ct)
-                        + " (how the two wheels' errors differ over time matters too)"))
+                        "but their cross-track errors " + " < ".join(CONTROLLER_LABELS[law] for law in by_ct)))
     text = "; ".join(words)
     L += ["", text[0].upper() + text[1:] + ".", ""]
     return L

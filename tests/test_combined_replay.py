@@ -63,6 +63,15 @@ def test_merge_refuses_a_combined_recording_instead_of_nesting_its_robots(runs, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "combined recording" in err and "gpc, lqmpc" in err and str(both) in err
     assert not (tmp_path / "z.rrd").exists() and not list(tmp_path.glob("*.tmp"))
+    # Runs without a 3D robot (the linear plant): the combined recording's own mark names them.
+    for law in ("gpc", "pid"):
+        assert main(["run", "--controller", law, "--plant", "linear", "--t0", "0.2", "--duration", "0.5",
+                     "--rrd", str(tmp_path / f"lin_{law}.rrd")]) == 0
+    lin = tmp_path / "lin_both.rrd"
+    assert main(["replay", str(tmp_path / "lin_gpc.rrd"), str(tmp_path / "lin_pid.rrd"), "--merge", str(lin)]) == 0
+    capsys.readouterr()
+    assert main(["replay", str(lin), str(tmp_path / "lin_gpc.rrd"), "--merge", str(tmp_path / "z2.rrd")]) == 2
+    assert "runs lin_gpc, lin_pid" in capsys.readouterr().err
 
 
 def test_merged_runs_keep_their_own_poses(runs):

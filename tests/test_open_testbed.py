@@ -357,3 +357,13 @@ def test_docs_sweeps_lists_every_run_key():
     listed = set(re.findall(r"`([A-Za-z0-9_.:<>-]+)`", doc))
     missing = [k for k in parameters() if k not in listed]
     assert not missing, f"run keys missing from docs/sweeps.md: {missing}"
+
+
+def test_a_choice_declared_with_non_string_values_takes_them_typed():
+    """An outside law may declare PARAM_CHOICES of numbers: a typed value from the Python API or a TOML spec
+    must be one of them (it was returned unchecked before, then refused while the text grammar was unified)."""
+    from controllers.errors import TuningError
+    from controllers.registry import parse_value
+    assert parse_value("order", 2, "choice", (1, 2, 3)) == 2
+    with pytest.raises(TuningError, match=r"order: expected one of \[1, 2, 3\], got 4"):
+        parse_value("order", 4, "choice", (1, 2, 3))

@@ -234,3 +234,36 @@ def test_recorded_body_poses_are_those_of_the_sample(sensor):
     tr = simulate(rd, record_bodies=True)
     frame = tr.body_names.index("frame")
     np.testing.assert_allclose(tr.body_pos[:, frame, :2], tr.pose[:, :2], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("actuation", ["callback", "native"])
+def test_the_samples_are_mujocos_state_read_through_numpy(actuation):
+    """The hot path reads MuJoCo's buffers and writes the trace through memoryviews; every value it writes is the
+    state as numpy reads it from MjData at the same instant (wheel angles and speeds from qpos/qvel, the pose
+    from the free joint, yaw from its quaternion by the textbook formula, current by Eq. (1) with L = 0)."""
+    import math
+
+    from wmr_sim.plants import Sample
+    plant = MujocoPlant(actuation=actuation)
+    d = plant.data
+    ix = plant.index
+    out = Sample(30, 0)
+    plant.reset()
+    wheel0 = d.qpos[np.asarray(ix.wheel_qpos)].copy()
+    mot = plant.params.motor
+    with plant.session():
+        for k in range(30):
+            plant.sample(out, k)
+            q = d.qpos
+            np.testing.assert_array_equal(out.theta[k], q[np.asarray(ix.wheel_qpos)] - wheel0)
+            np.testing.assert_array_equal(out.omega[k], d.qvel[np.asarray(ix.wheel_dof)])
+            r = ix.root_qpos
+            w, x, y, z = q[r + 3:r + 7]
+            assert out.pose[k, 0] == q[r] and out.pose[k, 1] == q[r + 1]
+            assert out.pose[k, 2] == pytest.approx(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)), abs=1e-15)
+            u = (2.0, -1.5) if k < 15 else (6.0, 6.0)
+            np.testing.assert_allclose(out.current[k], (np.array(plant._u) - mot.Kb * out.omega[k]) / mot.R, rtol=1e-15)
+            assert np.array_equal(out.y[k], out.counts[k] * plant.count_rad)
+            plant.set_voltage(*u)
+            plant.advance(10)
+    assert np.any(out.omega[-1] != 0.0) and np.any(out.counts != 0)        # it moved: the reads are not of a frozen state

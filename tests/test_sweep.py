@@ -231,6 +231,15 @@ def test_the_runner_takes_over_the_validating_expansion_and_a_changed_spec_is_ex
     spec.seed = 99                                # changed after parsing: not the validated runs
     assert [r["config"]["model.mass_scale"] for r in expand(spec)] != \
         [r["config"]["model.mass_scale"] for r in fresh]
+    spec = parse_spec(doc)
+    spec.grid["controller"].remove("pid")         # changed in place
+    assert {r["config"]["controller"] for r in expand(spec)} == {"gpc"}
+    # A copy or a pickle of a parsed spec does not carry (or share) the runs kept for its first expand().
+    import copy
+    import pickle
+    spec = parse_spec(doc)
+    assert copy.copy(spec)._expanded is None and pickle.loads(pickle.dumps(spec))._expanded is None
+    assert expand(spec) == fresh
 
 
 def test_shipped_specs():

@@ -206,8 +206,9 @@ def common_lag(t, r, y) -> tuple[float, float]:
     fitted, by least squares over all wheels and samples, as one pure lag tau of the set points,
     ``y - r ~ -tau dr/dt`` (first order in tau); the residual is the error that no lag explains.
     On a path this separates two kinds of error: wheels late by the same time keep the robot on
-    its path, behind schedule, while the residual (the wheels erring differently, e.g. where they
-    accelerate in opposite directions as the curvature changes) turns the robot off it. For
+    its path, behind schedule, while the residual (e.g. the wheels erring differently, where they
+    accelerate in opposite directions as the curvature changes) is where an error of the path can come
+    from (its size alone does not rank path errors: how the wheels' errors differ over time counts). For
     ``y(t) = A sin(w (t - tau))`` against ``r = A sin(w t)`` over whole periods the fit is
     ``sin(w tau) / w`` and the residual RMS ``A (1 - cos(w tau)) / sqrt(2)``.
     nan, nan when the set points do not move.

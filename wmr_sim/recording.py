@@ -272,6 +272,26 @@ def _merged_path(path: str, label: str) -> str | None:
     return "/" + "/".join([label] + parts)
 
 
+#: Entity a combined recording carries (its runs' labels, one a line), so that it is not merged again.
+COMBINED_MARK = "wmr_sim/combined_runs"
+
+
+def _combined_runs(chunks) -> list[str] | None:
+    """The runs of a combined recording, from its mark or (written before the mark existed) from robots
+    under ``world/<label>/robot`` with none at ``world/robot``; None for a single run's recording."""
+    paths = [c.entity_path.strip("/") for c in chunks]
+    for c, p in zip(chunks, paths):
+        if p == COMBINED_MARK:
+            rows = c.to_record_batch().column("TextDocument:text").to_pylist()    # one row: a list of one text
+            text = "\n".join(str(t) for row in rows for t in (row if isinstance(row, list) else [row]))
+            return [ln for ln in text.splitlines() if ln] or ["?"]
+    parts = [p.split("/") for p in paths]
+    if any(q[:2] == ["world", "robot"] for q in parts):
+        return None
+    runs = sorted({q[1] for q in parts if len(q) >= 3 and q[0] == "world" and q[2] == "robot"})
+    return runs or None
+
+
 def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
     """One recording of several runs of the same manoeuvre, side by side (written atomically to ``out``).
 
@@ -303,10 +323,8 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
                     chunks = RrdReader(str(f)).stream().to_chunks()
                 except Exception as exc:                  # a truncated or foreign file
                     raise ReplayError(f"replay: {f} cannot be read as a rerun recording: {exc}") from None
-                runs_in = sorted({ep.strip("/").split("/")[1] for ep in (c.entity_path for c in chunks)
-                                  if ep.strip("/").startswith("world/") and ep.strip("/").count("/") >= 2
-                                  and ep.strip("/").split("/")[2] == "robot"})
-                if runs_in:
+                runs_in = _combined_runs(chunks)
+                if runs_in is not None:
                     raise ConfigError(f"replay: {f} is already a combined recording (runs {', '.join(runs_in)}); "
                                       f"expected single-run recordings: give the runs' own files instead "
                                       f"(reproduce writes them beside it)")
@@ -331,6 +349,7 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
                     rec.log(ent, rr.LineStrips3D.from_fields(colors=[color]), static=True)
                 for ent, kind in sorted(geoms):
                     rec.log(ent, getattr(rr, _GEOM_KINDS[kind]).from_fields(colors=[color]), static=True)
+            rec.log(COMBINED_MARK, rr.TextDocument("\n".join(labels)), static=True)   # the runs it holds
         finally:
             rec.disconnect()
     return out, f"/world/{labels[0]}/robot/frame/boxes"

@@ -407,7 +407,7 @@ def pose_metrics(tr) -> dict:
         d = psi[-1] - fin[2]
         out["final_heading_error_deg"] = float(math.degrees(math.atan2(math.sin(d), math.cos(d))))
         # The true wheel angles against the set points given: a lag common to both wheels keeps the robot on
-        # the path (behind schedule); what no lag explains turns it off the path (wmr_sim.metrics.common_lag).
+        # the path (behind schedule); the rest is what no common lag explains (wmr_sim.metrics.common_lag).
         from ..metrics import common_lag
         out["wheel_lag_s"], out["wheel_lag_residual_rms_rad"] = common_lag(tr.t, tr.ref, tr.theta)
     return out

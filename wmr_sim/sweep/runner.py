@@ -92,11 +92,11 @@ def _sigint_held():
         with _sigint_ignored():
             yield
         return
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 @contextlib.contextmanager
@@ -184,7 +184,7 @@ class _Dask:
                                                 host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
                     self.client = Client(self.cluster)
                     self.client.wait_for_workers(n, timeout=120)
-            except BaseException:               # a Ctrl-C or a failure while starting: leave nothing running
+            except BaseException:               # a failure while starting (SIGINT is ignored): leave nothing running
                 self.close(abort=True)
                 raise
             self.workers = n

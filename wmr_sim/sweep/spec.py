@@ -163,7 +163,11 @@ class Spec:
     aliases: dict = field(default_factory=dict)
     #: parse_spec's expansion and the fields it came from, for the first expand() (parse_spec expands to
     #: validate; the runner then takes it over instead of drawing and checking 200 000 runs again).
-    _expanded: tuple | None = field(default=None, repr=False, compare=False)
+    _expanded: tuple | None = field(default=None, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        # A copy or a pickle (a spec sent elsewhere) does not carry the runs handed over to the first expand().
+        return {**self.__dict__, "_expanded": None}
 
     def _fingerprint(self) -> str:
         return repr((self.name, self.seed, self.base, self.grid, self.random, self.samples, self.source,
