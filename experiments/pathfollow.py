@@ -87,18 +87,32 @@ def _xy_figure(figdir: Path, traces: dict, slip) -> str:
     return fname
 
 
-def _lag_lines(mdl: dict) -> list[str]:
+def linear_counterpart(law: str, path: str) -> dict:
+    """The law on the paper's linear model (Eq. 5) given the same wheel set points as on the path, open loop:
+    its common lag and the rest (what the law's own loop does, without the robot's physics)."""
+    from wmr_sim.metrics import common_lag
+    ref = RunDef.from_keys({"controller": law, "setpoint.kind": "path", "setpoint.path": path,
+                            "setpoint.t0": T0}).reference()
+    tr = simulate(RunDef.from_keys({"controller": law, "plant.kind": "linear"}), reference=ref)
+    lag, rest = common_lag(tr.t, tr.ref, tr.theta)
+    return {"wheel_lag_s": lag, "wheel_lag_residual_rms_rad": rest}
+
+
+def _lag_lines(mdl: dict, lin: dict) -> list[str]:
     """The open-loop wheel errors split into a lag common to both wheels, which keeps the robot on the path
-    (behind schedule), and the rest, set beside the cross-track error."""
+    (behind schedule), and the rest, set beside the cross-track error and the same law on the linear model."""
     L = ["Open loop, the wheel laws' errors against their set points, split into a time lag common to both "
          "wheels (the robot on its path, behind schedule) and the rest (`wheel_lag_s`, "
-         "`wheel_lag_residual_rms_rad`, true wheel angles, model robot):", "",
-         "| path | law | common lag [ms] | rest of the error, RMS [rad] | cross-track RMS [mm] |", "|---|---|---|---|---|"]
+         "`wheel_lag_residual_rms_rad`, true wheel angles, model robot), beside the same law given the same "
+         "set points on the paper's linear model (Eq. 5), which has none of the robot's physics:", "",
+         "| path | law | common lag [ms] | rest of the error, RMS [rad] | linear model: lag [ms] / rest [rad] | "
+         "cross-track RMS [mm] |", "|---|---|---|---|---|---|"]
     for path, by_law in mdl.items():
         for law in LAWS:
-            c = by_law[law]["none"]
+            c, li = by_law[law]["none"], lin[path][law]
             L.append(f"| {path} | {CONTROLLER_LABELS[law]} | {1e3 * c['wheel_lag_s']:.1f} | "
-                     f"{c['wheel_lag_residual_rms_rad']:.3f} | {1e3 * c['cross_track_rms_m']:.1f} |")
+                     f"{c['wheel_lag_residual_rms_rad']:.3f} | {1e3 * li['wheel_lag_s']:.1f} / "
+                     f"{li['wheel_lag_residual_rms_rad']:.3f} | {1e3 * c['cross_track_rms_m']:.1f} |")
     words = []
     for p, by_law in mdl.items():
         by_res = sorted(LAWS, key=lambda law: by_law[law]["none"]["wheel_lag_residual_rms_rad"])
@@ -108,7 +122,12 @@ def _lag_lines(mdl: dict) -> list[str]:
                      + ("as their cross-track errors do" if by_res == by_ct else
                         "but their cross-track errors " + " < ".join(CONTROLLER_LABELS[law] for law in by_ct)))
     text = "; ".join(words)
-    L += ["", text[0].upper() + text[1:] + ".", ""]
+    # Whose is the rest: the law's own loop (it stays on the linear model) or the robot's (it does not)?
+    own = [f"{CONTROLLER_LABELS[law]} on the {p} ({lin[p][law]['wheel_lag_residual_rms_rad']:.3f} of "
+           f"{mdl[p][law]['none']['wheel_lag_residual_rms_rad']:.3f} rad)" for p in mdl for law in LAWS
+           if lin[p][law]["wheel_lag_residual_rms_rad"] >= 0.5 * mdl[p][law]["none"]["wheel_lag_residual_rms_rad"]]
+    L += ["", text[0].upper() + text[1:] + ". Where at least half of the rest stays on the linear model, it is "
+          "the law's own loop, not the robot's physics: " + (", ".join(own) if own else "nowhere") + ".", ""]
     return L
 
 
@@ -162,7 +181,8 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
                          f"{cell['truth']} | {1e3 * c['none']['odometry_drift_m']:.1f} |")
         L.append("")
     mdl, hng = table["model"], table["hinge sensor"]
-    L += _lag_lines(mdl)
+    lin = {p: {law: linear_counterpart(law, p) for law in LAWS} for p in mdl}
+    L += _lag_lines(mdl, lin)
     L += [f"![path following](figures/{f})", "",
           "On the model robot the odometry estimate ends every path within "
           f"{1e3 * max(mdl[p][law][m]['odometry_drift_m'] for p in mdl for law in LAWS for m in mdl[p][law]):.2f} "
@@ -195,4 +215,5 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
           "cannot see it. The rest of the final error is the wheel laws' tracking error, which the robot sees "
           "(estimate against plan); read from the simulated hinges, the drift of the turns adds an error it "
           "cannot see.", ""]
-    return L, jsonable({"table": table, "slip": {k: v for k, (_, v) in slips.items()}, "figure": f"figures/{f}"})
+    return L, jsonable({"table": table, "linear_model_lag": lin, "slip": {k: v for k, (_, v) in slips.items()},
+                        "figure": f"figures/{f}"})

@@ -232,7 +232,14 @@ def test_path_following_section(tmp_path):
     _, m = _path("pid", "square", "none")
     c = t["model"]["square"]["pid"]["none"]
     assert (c["wheel_lag_s"], c["wheel_lag_residual_rms_rad"]) == (m["wheel_lag_s"], m["wheel_lag_residual_rms_rad"])
-    assert f"| square | PID | {1e3 * m['wheel_lag_s']:.1f} | {m['wheel_lag_residual_rms_rad']:.3f} |" in "\n".join(lines)
+    li = res["linear_model_lag"]["square"]["pid"]
+    assert (f"| square | PID | {1e3 * m['wheel_lag_s']:.1f} | {m['wheel_lag_residual_rms_rad']:.3f} | "
+            f"{1e3 * li['wheel_lag_s']:.1f} / {li['wheel_lag_residual_rms_rad']:.3f} |") in "\n".join(lines)
+    # The linear model's counterpart is the same law on the same wheel set points: on the linear plant the true
+    # wheel angle is the model's output, so its rest is its loop's alone.
+    assert set(res["linear_model_lag"]) == {"eight", "square"}
+    for p in ("eight", "square"):
+        assert set(res["linear_model_lag"][p]) == set(LAWS)
     assert (tmp_path / "figures" / "pathfollow_xy.png").stat().st_size > 10_000
     assert "## Path following with pose feedback" in "\n".join(lines)
 
