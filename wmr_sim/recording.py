@@ -159,10 +159,8 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
     with atomic_path(path, suffix=".rrd") as tmp:
         rec.save(str(tmp))           # the layout (2.5 ms a file) comes with `wmr-sim replay`: write_blueprint
         try:
+            # built once: every series and body shares the two timelines
             timeline = [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("sim_time", duration=t)]
-
-            def index():              # built once: every series and body shares the two timelines
-                return timeline
 
             rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             pose = np.asarray(trace.pose, dtype=float)
@@ -177,13 +175,13 @@ def record_trace(path, trace, plant=None, name: str = "run", *, recording_id: st
                 rec.log("world/odometry", rr.LineStrips3D([e], radii=0.0015, colors=[[230, 60, 200, 255]]),
                         static=True)
             if plant is not None and getattr(plant, "model", None) is not None:
-                _log_robot(rec, rr, trace, plant, index)
+                _log_robot(rec, rr, trace, plant, timeline)
             for w in WHEELS:
                 rec.log(f"plots/{w}/voltage", rr.SeriesLines(names=f"{w} voltage"), static=True)
             for j, w in enumerate(WHEELS):
                 for sub, arr in (("angle/reference", trace.ref), ("angle/odometer", trace.y),
                                  ("angle/true", trace.theta), ("voltage", trace.voltage)):
-                    rec.send_columns(f"plots/{w}/{sub}", indexes=index(),
+                    rec.send_columns(f"plots/{w}/{sub}", indexes=timeline,
                                      columns=rr.Scalars.columns(scalars=np.asarray(arr, dtype=float)[:, j]))
         finally:
             rec.disconnect()          # flushes and writes the footer
@@ -272,24 +270,13 @@ def _merged_path(path: str, label: str) -> str | None:
     return "/" + "/".join([label] + parts)
 
 
-#: Entity a combined recording carries (its runs' labels, one a line), so that it is not merged again.
-COMBINED_MARK = "wmr_sim/combined_runs"
-
-
 def _combined_runs(chunks) -> list[str] | None:
-    """The runs of a combined recording, from its mark or (written before the mark existed) from robots
-    under ``world/<label>/robot`` with none at ``world/robot``; None for a single run's recording."""
-    paths = [c.entity_path.strip("/") for c in chunks]
-    for c, p in zip(chunks, paths):
-        if p == COMBINED_MARK:
-            rows = c.to_record_batch().column("TextDocument:text").to_pylist()    # one row: a list of one text
-            text = "\n".join(str(t) for row in rows for t in (row if isinstance(row, list) else [row]))
-            return [ln for ln in text.splitlines() if ln] or ["?"]
-    parts = [p.split("/") for p in paths]
-    if any(q[:2] == ["world", "robot"] for q in parts):
+    """The runs of a combined recording (None for a single run's): every recording of one run has the path
+    ``world/path`` (:func:`record_trace`), and merging moves it to ``world/<label>/path``."""
+    parts = [c.entity_path.strip("/").split("/") for c in chunks]
+    if ["world", "path"] in parts:
         return None
-    runs = sorted({q[1] for q in parts if len(q) >= 3 and q[0] == "world" and q[2] == "robot"})
-    return runs or None
+    return sorted({q[1] for q in parts if len(q) == 3 and q[0] == "world" and q[2] == "path"}) or None
 
 
 def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
@@ -349,13 +336,12 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
                     rec.log(ent, rr.LineStrips3D.from_fields(colors=[color]), static=True)
                 for ent, kind in sorted(geoms):
                     rec.log(ent, getattr(rr, _GEOM_KINDS[kind]).from_fields(colors=[color]), static=True)
-            rec.log(COMBINED_MARK, rr.TextDocument("\n".join(labels)), static=True)   # the runs it holds
         finally:
             rec.disconnect()
     return out, f"/world/{labels[0]}/robot/frame/boxes"
 
 
-def _log_robot(rec, rr, trace, plant, index) -> None:
+def _log_robot(rec, rr, trace, plant, timeline) -> None:
     import mujoco
     m = plant.model
     names = [m.body(i).name for i in range(m.nbody)]
@@ -373,7 +359,7 @@ def _log_robot(rec, rr, trace, plant, index) -> None:
         mujoco.mj_kinematics(m, d)
         pose = np.asarray(trace.pose, dtype=float)
         yaw = pose[:, 2]
-        rec.send_columns("world/robot", indexes=index(), columns=rr.Transform3D.columns(
+        rec.send_columns("world/robot", indexes=timeline, columns=rr.Transform3D.columns(
             translation=np.column_stack([pose[:, 0], pose[:, 1], np.zeros(len(yaw))]),
             quaternion=np.column_stack([np.zeros((len(yaw), 2)), np.sin(yaw / 2), np.cos(yaw / 2)])))
     archs = _robot_archetypes(m, rr)
@@ -383,7 +369,7 @@ def _log_robot(rec, rr, trace, plant, index) -> None:
             if bb == b:
                 rec.log(f"{ent}/{kind}", arch, static=True)
         if have_poses:
-            rec.send_columns(ent, indexes=index(), columns=rr.Transform3D.columns(
+            rec.send_columns(ent, indexes=timeline, columns=rr.Transform3D.columns(
                 translation=np.asarray(trace.body_pos[:, b], dtype=float),
                 quaternion=_xyzw(trace.body_quat[:, b])))
         else:
