@@ -245,9 +245,9 @@ def run_closed_loop(plant: Plant, controllers, reference, *, control_period: flo
             raise ConfigError(f"delay: expected 0 <= delay < the control period {control_period:g} s, got {delay!r}")
     delayed = measured or d_fixed > 0.0
     stage = power if power is not None and not power.ideal else None
-    if stage is not None and stage.r_internal and plant.name != "mujoco":
-        raise ConfigError(f"power: a battery's internal resistance needs the motor currents, which only the "
-                          f"MuJoCo plant has; got r_internal = {stage.r_internal:g} ohm on the {plant.name} plant")
+    if stage is not None and stage.r_internal and not plant.has_current:
+        raise ConfigError(f"power: a battery's internal resistance needs the motor currents, which the "
+                          f"{plant.name} plant does not model (the MuJoCo plant does); got r_internal = {stage.r_internal:g} ohm on the {plant.name} plant")
     names = plant.body_names if record_bodies else ()
     out = Sample(n, len(names))
     u = np.zeros((n, 2))

@@ -83,6 +83,8 @@ class Plant(ABC):
     default_friction_ff: float = 0.0
     u_max: float = 12.0
     name: str = "plant"
+    #: Whether the plant models the motor currents (a battery's internal resistance needs them).
+    has_current: bool = False
     #: Wheel angle of one odometer count [rad] (0: the output is not quantised).
     count_rad: float = 0.0
 
@@ -256,6 +258,7 @@ class MujocoPlant(Plant):
     """
 
     name = "mujoco"
+    has_current = True
 
     def __init__(self, params: RobotParams = DEFAULT, *, timestep: float | None = None,
                  actuation: str = "callback", path: str | Path | None = None,
@@ -290,11 +293,13 @@ class MujocoPlant(Plant):
                                   f"(actuation='callback'); got stiction={params.friction.stiction}, "
                                   f"use_inductance={motor.use_inductance}")
         self._exact_energy = actuation == "native" or self.callback.algebraic
+        self._kb_r = (motor.Kb, motor.R)        # back-EMF constant and resistance, for the per-sample current
         self._messages: list[str] = []
-        self._warn = self.data.warning.number          # live view of MuJoCo's warning counters
-        # memoryviews of MuJoCo's buffers for the per-sample reads (Python floats, no numpy scalars)
+        # memoryviews of MuJoCo's buffers for the per-sample reads (Python floats, no numpy scalars);
+        # the warning counters are a live, strided view of d.warning
         d = self.data
-        self._warn_mv = memoryview(self._warn)
+        self._warn_mv = memoryview(d.warning.number)
+        self._kin_time = math.nan       # d.time at which the body poses were last brought up to qpos
         self._qpos, self._qvel = memoryview(d.qpos), memoryview(d.qvel)
         self._xpos, self._xmat = memoryview(d.xpos), memoryview(d.xmat)
         odo = params.odometer
@@ -317,7 +322,6 @@ class MujocoPlant(Plant):
         self._act = [int(a) for a in ix.actuator]
         # Settle once on the contacts with zero voltage; that state is the reset state.
         self._state_kind = mujoco.mjtState.mjSTATE_INTEGRATION
-        d = self.data
         mujoco.mj_resetData(m, d)
         with self.session():
             nset = int(round(settle / self.timestep))
@@ -352,9 +356,11 @@ class MujocoPlant(Plant):
                 m.dof_frictionloss[dof] = self.callback.coulomb
         self._u = [0.0, 0.0]
         self._energy = [0.0, 0.0]
-        self._odo0 = [float(d.qpos[a]) for a in self._oq]
-        self._odo_angle = [0.0, 0.0]
-        self._rolling_reset()
+        if self._rolling:
+            self._odo_angle = [0.0, 0.0]
+            self._rolling_reset()
+        else:
+            self._odo0 = [float(d.qpos[a]) for a in self._oq]
         self._wheel0 = [float(d.qpos[a]) for a in self._wq]
 
     def set_voltage(self, left: float, right: float) -> None:
@@ -398,9 +404,7 @@ class MujocoPlant(Plant):
         else:
             angles = (qpos[self._oq[0]] - self._odo0[0], qpos[self._oq[1]] - self._odo0[1])
         exact = self._exact_energy
-        if exact:
-            mot = self.params.motor
-            kb, res = mot.Kb, mot.R
+        kb, res = self._kb_r
         for j in (0, 1):
             a = angles[j] / self._rad_per_count
             if noise:
@@ -430,7 +434,7 @@ class MujocoPlant(Plant):
         return tuple(m.body(i).name for i in range(m.nbody))
 
     def sample_bodies(self, out: Sample, k: int) -> None:
-        if not self._rolling:       # the rolling sensor already brought the body poses up to qpos
+        if self._kin_time != self.data.time:    # unless the rolling sensor already brought them up to qpos
             mujoco.mj_kinematics(self.model, self.data)
         out.body_pos[k] = self.data.xpos
         out.body_quat[k] = self.data.xquat
@@ -445,6 +449,7 @@ class MujocoPlant(Plant):
 
     def _rolling_reset(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)     # body poses of the reset state (positions only)
+        self._kin_time = self.data.time
         xp, (bl, br) = self._xpos, self._ob
         hx, hy, pitch = self._frame_axes()
         self._roll[:] = [xp[bl, 0], xp[bl, 1], xp[br, 0], xp[br, 1], hx, hy, pitch]
@@ -465,6 +470,7 @@ class MujocoPlant(Plant):
         # mj_step leaves the body poses of the step's start (one physics step behind qpos): recompute them
         # from qpos (positions only; the next mj_step recomputes everything itself, so the run is unchanged).
         mujoco.mj_kinematics(self.model, self.data)
+        self._kin_time = self.data.time
         xp, (bl, br) = self._xpos, self._ob
         hx, hy, pitch = self._frame_axes()
         mx, my = hx + st[4], hy + st[5]
