@@ -561,6 +561,10 @@ def test_run_rows_come_back_in_the_order_of_the_runs():
 @pytest.mark.parametrize("keys,words", [
     ({"setpoint": {"duration": 3600.0}, "plant": {"timestep": 1e-5}}, ["physics steps", "3.6e+08"]),
     ({"setpoint": {"kind": "path", "path": "eight"}, "path": {"v_max": 1e-4}}, ["plan lasts", "path.v_max"]),
+    # a path sets its own length: 769 s of a 0.5 m circle at 5 mm/s, within the 3600 s of a plan, but 7.7e7 steps
+    # at 10 us (5e7 at most); refused by its length, not by setpoint.duration (which a path does not read)
+    ({"setpoint": {"kind": "path", "path": "circle"}, "path": {"v_max": 0.005}, "plant": {"timestep": 1e-5}},
+     ["physics steps", "the run's length"]),
 ])
 def test_a_sweep_and_a_check_refuse_what_run_refuses(keys, words):
     """The same oversized run is refused by `run` (RunDef.from_keys), a sweep spec and a check spec."""

@@ -17,9 +17,9 @@ from types import MappingProxyType
 from controllers.registry import CONTROLLER_NAMES
 
 from ..errors import ConfigError
-from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
+from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, TS, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
 
-__all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_alias", "split_pairs"]
+__all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_run", "check_alias", "split_pairs"]
 
 _PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf", "battery.v_open",
                       "battery.r_internal", "pose.feedback", "odometry.track_scale", "odometry.distance_scale")
@@ -55,16 +55,44 @@ def check_combination(cfg: dict, source: str) -> None:
                               f"plant.kind = {kind!r}")
 
 
-def check_size(cfg: dict, where: str) -> None:
-    """A run's physics steps (duration / timestep) within :data:`~wmr_sim.run.keys.PHYSICS_STEPS_MAX`."""
+def check_size(cfg: dict, where: str, samples: int | None = None) -> None:
+    """A run's physics steps (its length / timestep) within :data:`~wmr_sim.run.keys.PHYSICS_STEPS_MAX`.
+
+    The length is ``setpoint.duration``, or, given the run's number of control ``samples`` (a path's plan
+    sets its own length), ``samples * TS``."""
     if cfg.get("plant.kind", "mujoco") != "mujoco":
         return
     dt = cfg.get("plant.timestep") or 1e-3          # none: the shipped model's 1 ms
-    dur = cfg.get("setpoint.duration", parameters()["setpoint.duration"].default)
+    if samples is None:
+        dur, what = cfg.get("setpoint.duration", parameters()["setpoint.duration"].default), "setpoint.duration"
+    else:
+        dur, what = samples * TS, "the run's length"
     steps = dur / dt
     if steps > PHYSICS_STEPS_MAX:
-        raise ConfigError(f"{where}: setpoint.duration / plant.timestep: expected at most {PHYSICS_STEPS_MAX:.0e} "
+        raise ConfigError(f"{where}: {what} / plant.timestep: expected at most {PHYSICS_STEPS_MAX:.0e} "
                           f"physics steps (about 3 min of CPU), got {dur:g} s / {dt:g} s = {steps:.3g}")
+
+
+def check_run(cfg: dict, where: str, lengths: dict | None = None) -> None:
+    """Every check of one run's keys beyond each key's own: plant/key combinations, its set point (built once
+    per set point in ``lengths``, which maps the keys the set point reads to its number of samples) and its
+    size. The one check of :meth:`RunDef.from_keys` and of each run a sweep or check spec expands to."""
+    check_combination(cfg, where)
+    path = cfg.get("setpoint.kind") == "path"
+    if not path:
+        check_size(cfg, where)                  # before a long reference is built
+    # The keys the reference reads (a path's plan also reads path.* and the robot's MJCF).
+    skey = tuple(sorted((k, v) for k, v in cfg.items() if k.startswith(("setpoint.", "path.")) or k == "plant.mjcf"))
+    n = None if lengths is None else lengths.get(skey)
+    if n is None:
+        try:
+            n = len(RunDef.from_keys(dict(skey), checked=True).reference())
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: set point {dict(skey)}: {exc}") from None
+        if lengths is not None:
+            lengths[skey] = n
+    if path:
+        check_size(cfg, where, samples=n)
 
 
 def check_alias(alias: str, ref, where: str) -> str:
@@ -147,16 +175,9 @@ class RunDef:
                 if owner is not None and owner != name:
                     raise ConfigError(f"{where}: {path} is a tuning of {owner!r}, but this run's controller is "
                                       f"{name!r}")
-            check_combination(cfg, where)
-            check_size(cfg, where)
+            check_run(cfg, where)
             cfg = {k: cfg[k] for k in sorted(cfg)}
-        rd = cls(MappingProxyType(cfg))
-        if not checked:
-            try:
-                rd.reference()
-            except ConfigError as exc:
-                raise ConfigError(f"{where}: set point: {exc}") from None
-        return rd
+        return cls(MappingProxyType(cfg))
 
     @staticmethod
     def _check_controller(name, aliases: dict, where: str) -> str:

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from ..run.definition import RunDef, canonical_json, check_alias, check_combination, check_size, run_id
+from ..run.definition import RunDef, canonical_json, check_alias, check_run, run_id
 from ..run.keys import (ALIAS_PREFIX, CONTROLLER_NAMES, GRAVITY, MODEL_PARAMS, TYRE_NOMINAL_LOAD_N, Param,  # noqa: F401
                         check_value, controller_names, lookup, model_nominals, model_param, parameters, tuning_owner)
 
@@ -405,7 +405,7 @@ def _expand(spec: Spec) -> list[dict]:
     names = controller_names(spec.aliases, ctrls)
     runs = []
     ids = {}
-    ref_checked = {}
+    lengths = {}     # set point keys -> samples: each set point built once
     draws = {}       # (path, sample) -> value: the same draw for every controller and grid point
     for c in ctrls:
         axes = [(k, v) for k, v in spec.grid.items() if k != "controller" and _applies(k, c, names)]
@@ -421,21 +421,10 @@ def _expand(spec: Spec) -> list[dict]:
                 if spec.samples:
                     cfg["sample"] = s
                     for k, d, p in rand:
-                        v = draws.get((k, s), draws)
-                        if v is draws:
-                            v = draws[k, s] = d.draw(spec.seed, s, p)
-                        cfg[k] = v
-                check_combination(cfg, spec.source)
-                check_size(cfg, spec.source)
-                # The keys the reference reads (a path's plan also reads path.* and the robot's MJCF).
-                skey = tuple(sorted((k, v) for k, v in cfg.items()
-                                    if k.startswith(("setpoint.", "path.")) or k == "plant.mjcf"))
-                if skey not in ref_checked:
-                    ref_checked[skey] = True
-                    try:
-                        RunDef.from_keys(dict(skey), checked=True).reference()
-                    except ConfigError as exc:
-                        raise ConfigError(f"{spec.source}: set point {dict(skey)}: {exc}") from None
+                        if (k, s) not in draws:
+                            draws[k, s] = d.draw(spec.seed, s, p)
+                        cfg[k] = draws[k, s]
+                check_run(cfg, spec.source, lengths)
                 rid = run_id(cfg)
                 if rid in ids:
                     raise ConfigError(f"{spec.source}: runs {ids[rid]} and {len(runs)} have the same "
