@@ -66,11 +66,10 @@ def check_real(name: str, value, *, lo: float | None = None, hi: float | None = 
 
 
 def check_bool(name: str, value) -> bool:
-    """Return ``value`` as a bool or raise :class:`TuningError` naming ``name``."""
+    """Return ``value`` if it is a bool, else raise :class:`TuningError` naming ``name``. Text such as
+    ``"true"`` is read once, by :func:`controllers.registry.parse_value` (the one grammar of tuning text)."""
     if isinstance(value, bool):
         return value
-    if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
-        return value.lower() in ("true", "1", "yes")
     raise TuningError(f"{name}: expected true or false, got {value!r} ({type(value).__name__})")
 
 

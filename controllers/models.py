@@ -85,14 +85,25 @@ def _gamma(Ac: np.ndarray, Bc: np.ndarray, t: float):
     return M[:n, :n], M[:n, n:]
 
 
+def _read_only(m: DiscreteModel) -> DiscreteModel:
+    for arr in (m.a, m.b, m.A, m.B, m.C):
+        arr.setflags(write=False)
+    return m
+
+
 @functools.lru_cache(maxsize=1)
 def paper_model() -> DiscreteModel:
     """Eq. (5) discretised at Ts = 0.01 s, the laws' default design model: computed once (python-control's
     c2d takes ~30 ms) and shared, so its arrays are read-only."""
-    m = discretise()
-    for arr in (m.a, m.b, m.A, m.B, m.C):
-        arr.setflags(write=False)
-    return m
+    return _read_only(discretise())
+
+
+@functools.lru_cache(maxsize=64)
+def eq5_model(K: float, tau: float) -> DiscreteModel:
+    """Eq. (5)'s structure with gain ``K`` [rad/s/V] and time constant ``tau`` [s] (an identified or saved
+    model) discretised at Ts = 0.01 s: computed once per (K, tau) and shared read-only, like
+    :func:`paper_model`."""
+    return _read_only(discretise(black_box_tf(K, tau), TS_PAPER))
 
 
 def discretise(G: ct.TransferFunction | None = None, ts: float = TS_PAPER, delay: float = 0.0) -> DiscreteModel:

@@ -15,7 +15,7 @@ import numpy as np
 
 from .base import Controller, saturate
 from .errors import check_bool, check_real
-from .models import TS_PAPER, DiscreteModel, black_box_tf, discretise
+from .models import TS_PAPER, DiscreteModel, black_box_tf, paper_model
 
 if TYPE_CHECKING:            # annotations only: python-control is imported where a law is designed
     import control as ct
@@ -141,7 +141,7 @@ def pid_tf(kp: float = PID_DEFAULTS["kp"], tau_i: float = PID_DEFAULTS["tau_i"],
 
 def pid_loop(model: DiscreteModel | None = None, **tuning) -> ct.TransferFunction:
     """Discrete open loop L(z) = C(z) G(z) with G the ZOH-discretised Eq. (5) at Ts = 0.01 s."""
-    model = model if model is not None else discretise()
+    model = model if model is not None else paper_model()
     t = {**{k: PID_DEFAULTS[k] for k in ("kp", "tau_i", "tau_d", "n")}, **tuning}
     return pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], model.ts) * model.tf
 

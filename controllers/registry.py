@@ -52,7 +52,7 @@ import math
 from functools import lru_cache
 
 from .base import Controller
-from .errors import ControllerError, TuningError, check_bool, check_int
+from .errors import ControllerError, TuningError
 from .gpc import GPC
 from .lqmpc import LQMPC
 from .lqmpc_mimo import LQMPCMIMO
@@ -201,9 +201,10 @@ def parse_value(param: str, value, kind: str, choices=None):
     of a typed value written as text, used by :func:`parse_params` and by ``--set``/``--param``
     (``wmr_sim.run.keys.parse_text``), so the Python API and the CLI accept the same strings.
 
-    Text is read as its typed counterpart in a TOML spec would be: an ``int`` is an integer literal
-    (``"20.0"`` is refused, as ``ny = 20.0`` is), a ``real`` a finite number, a ``bool`` ``true`` or
-    ``false`` (any case), a ``real_or_none`` a finite number or ``none`` (any case), and a
+    Text is read as its typed counterpart in a TOML spec would be, except that ``true``, ``false`` and
+    ``none`` may be in any case: an ``int`` is an integer literal (``"20.0"`` is refused, as ``ny = 20.0``
+    is), a ``real`` a finite number, a ``bool`` ``true`` or ``false``, a ``real_or_none`` a finite number
+    or ``none``, and a
     ``choice``/``solver`` one of its values as listed. A choice given as a non-string value must be one of
     them too; other non-string values are returned unchanged (the controller checks them). Raises
     :class:`TuningError` naming ``param``.
@@ -298,8 +299,6 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
     kw = defaults(name)
     kw.update(parse_params(name, params))
     if name in CONTROLLERS:
-        if kw.get("constrained") is not None:
-            kw["constrained"] = check_bool("constrained", kw["constrained"])
         return cls(model=model, **kw)
     design = model if model is not None else paper_model()
     try:

@@ -229,8 +229,9 @@ def load_saved_model(path) -> tuple[float, float]:
 
 def design_model_for(rd, kind: str):
     """The design model of a run with ``design.model`` = "identified" or a saved file: Eq. (5)'s
-    structure with the identified K and tau, discretised at Ts (cached per robot in this process)."""
-    from controllers.models import TS_PAPER, black_box_tf, discretise
+    structure with the identified K and tau, discretised at Ts (both cached in this process: per robot or file
+    version, and per (K, tau); the model's arrays are read-only)."""
+    from controllers.models import eq5_model
     if kind == "identified":
         from .run.definition import canonical_json
         key = ("identified", canonical_json(rd.plant_config))
@@ -249,5 +250,4 @@ def design_model_for(rd, kind: str):
         if key not in _DESIGN_CACHE:
             _DESIGN_CACHE[key] = load_saved_model(p)      # read once per file version, not per build
         K, tau = _DESIGN_CACHE[key]
-    m = discretise(black_box_tf(K, tau), TS_PAPER)
-    return m, {"model": kind, "K": K, "tau": tau}
+    return eq5_model(float(K), float(tau)), {"model": kind, "K": K, "tau": tau}
