@@ -17,11 +17,12 @@ TABLE4 = {
               "input_benefit_pct": 80.0},
 }
 
-#: Conclusion: "MPC allows a reduction of the energy consumption of up to 70 %".
-#: Acceptance bands of the MuJoCo Table 4 (issue 4), applied to the report's numbers and to the robustness population (experiments/robustness.py).
+#: Acceptance bands of the MuJoCo Table 4 (the reproduction issue, not the paper's), applied to the report's
+#: numbers and to the robustness population (experiments/robustness.py).
 BANDS_MUJOCO = {"rise_s": 0.08, "overshoot_pct": 2.0, "max_input_rel": 0.20, "benefit_pp": 8.0,
                 "final_error_counts": 2.0, "rms_vs_linear_rad": 0.03}
 
+#: Conclusion: "MPC allows a reduction of the energy consumption of up to 70 %".
 ENERGY_BENEFIT_CLAIM_PCT = 70.0
 
 #: Eq. (5): identified K [rad/s/V] and tau [s]; their one home is controllers.models.

@@ -97,8 +97,11 @@ def _table4_section(lin: dict, mj: dict, half: dict, nudged: list[dict]) -> tupl
 
     # Acceptance against the paper (bands of the reproduction issue), computed here.
     checks = {}
-    L += ["", "Agreement with the paper on the MuJoCo robot (bands: rise ±0.08 s, overshoot ≤ 2 %, "
-          "max |u| ±20 %, input benefit ±8 points, final error ≤ 2 counts, RMS to the linear plant ≤ 0.03 rad):", "",
+    b = BANDS_MUJOCO
+    L += ["", f"Agreement with the paper on the MuJoCo robot (bands: rise ±{b['rise_s']:g} s, overshoot ≤ "
+          f"{b['overshoot_pct']:g} %, max |u| ±{100 * b['max_input_rel']:g} %, input benefit ±{b['benefit_pp']:g} "
+          f"points, final error ≤ {b['final_error_counts']:g} counts, RMS to the linear plant ≤ "
+          f"{b['rms_vs_linear_rad']:g} rad):", "",
           "| controller | rise | overshoot | max \\|u\\| | benefit | final error | RMS vs linear |",
           "|---|---|---|---|---|---|---|"]
     for name in CONTROLLERS:
@@ -138,7 +141,10 @@ def _table4_section(lin: dict, mj: dict, half: dict, nudged: list[dict]) -> tupl
         ch.update({k: b[k] - a[k] for k in TIMESTEP_ABS})
         changes[name] = ch
         floors[name] = {k: max(abs(rel(a, n["rows"][name], k)) for n in nudged) for k in TIMESTEP_REL}
-    sensitive = {(name, k) for name in CONTROLLERS for k in TIMESTEP_REL if floors[name][k] > TIMESTEP_GOAL_PCT}
+    # Not counted: a figure a tiny change of the step already moves by more than the goal, and that the timestep
+    # moves by no more than that (one the timestep moves further is counted: it is not excused by the nudge).
+    sensitive = {(name, k) for name in CONTROLLERS for k in TIMESTEP_REL
+                 if floors[name][k] > TIMESTEP_GOAL_PCT and abs(changes[name][k]) <= floors[name][k]}
     worst = max((abs(changes[name][k]) for name in CONTROLLERS for k in TIMESTEP_REL if (name, k) not in sensitive),
                 default=0.0)
     L += ["", f"### Timestep independence (physics timestep {mj['timestep_s'] * 1e3:g} ms vs "
@@ -172,7 +178,7 @@ def _table4_section(lin: dict, mj: dict, half: dict, nudged: list[dict]) -> tupl
                           f"up to {floors[name][k]:.1f} % with a {nudge:g} % higher or lower step"
                           for name, k in sorted(sensitive))
         L += ["", f"Not counted above, because at a fixed timestep a {nudge:g} % change of the step height already "
-              f"moves them by more than {TIMESTEP_GOAL_PCT:g} % (the energy of a quantisation limit cycle at rest "
+              f"moves them by more than {TIMESTEP_GOAL_PCT:g} %, and the timestep by no more than that (the energy of a quantisation limit cycle at rest "
               f"depends on where the set point falls between two counts; a peak, on the sample a count is crossed "
               f"in): {items}."]
     return L, {"checks_mujoco": checks, "timestep_changes": changes, "timestep_worst_rel_pct": worst,

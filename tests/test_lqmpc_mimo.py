@@ -15,6 +15,7 @@ from scipy.optimize import minimize
 
 import controllers
 from controllers import LQMPC, LQMPCMIMO, TuningError, build, build_loop, discretise, is_mimo
+from conftest import COUNT_RAD  # noqa: E402 - one odometer count of wheel angle [rad], by hand
 from wmr_sim import setpoints
 from wmr_sim.loop import run_closed_loop
 from wmr_sim.plants import LinearPlant, MujocoPlant
@@ -365,7 +366,7 @@ def test_input_observer_gain_is_the_kalman_gain_and_its_error_dynamics_are_stabl
     Ca = np.array([[1.0, 0.0, 0.0]])
     Qn = np.diag([0.0, 0.0, c.sigma_d ** 2])
     Rn = c.sigma_y ** 2
-    assert c.sigma_y == pytest.approx(1.64e-3 / math.sqrt(12))
+    assert c.sigma_y == pytest.approx(COUNT_RAD / math.sqrt(12))
     P = np.eye(3)
     for _ in range(20000):
         Pn = Aa @ (P - P @ Ca.T @ Ca @ P / (Ca @ P @ Ca.T + Rn)) @ Aa.T + Qn
@@ -379,7 +380,7 @@ def test_input_observer_gain_is_the_kalman_gain_and_its_error_dynamics_are_stabl
         assert np.all(np.abs(ev) < 1.0)
         np.testing.assert_allclose(np.sort(np.abs(o["poles"])), np.sort(np.abs(ev)), rtol=1e-6)
     # Not faster than needed: one count of innovation moves the d_u estimate by well under 0.1 V.
-    assert c.obs[0]["M"][2] * 1.64e-3 < 0.1
+    assert c.obs[0]["M"][2] * COUNT_RAD < 0.1
 
 
 def test_output_observer_zero_coupling_still_equals_two_siso_laws():

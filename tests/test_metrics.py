@@ -90,10 +90,10 @@ def test_common_lag_of_a_delayed_sinusoid_is_the_hand_formula():
     y = np.column_stack([A * np.sin(w * (t - tau)), -A * np.sin(w * (t - tau))])
     lag, res = common_lag(t, r, y)
     assert lag == pytest.approx(math.sin(w * tau) / w, rel=1e-6)
-    assert res == pytest.approx(A * (1 - math.cos(w * tau)) / math.sqrt(2), rel=1e-3)
+    assert res == pytest.approx(A * (1 - math.cos(w * tau)) / math.sqrt(2), rel=1e-5)
     # An error of the wheels against each other that no lag explains stays in the residual whole.
     d = 0.01 * np.sin(7 * w * t)
     lag2, res2 = common_lag(t, r, y + np.column_stack([d, -d]))
     assert lag2 == pytest.approx(lag, abs=1e-6)
-    assert res2 == pytest.approx(math.hypot(res, 0.01 / math.sqrt(2)), rel=2e-3)
+    assert res2 == pytest.approx(math.hypot(res, 0.01 / math.sqrt(2)), rel=1e-5)
     assert all(math.isnan(v) for v in common_lag(t, np.ones_like(r), y))   # set points that do not move

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import COUNT_RAD  # noqa: E402 - one odometer count of wheel angle [rad], by hand
 from wmr_sim.run import RunDef, simulate, trace_metrics
 
 
@@ -54,7 +55,8 @@ def test_rolling_encoders_count_the_ground_travel_in_pulses():
     rd = RunDef.from_keys({"controller": "pid"})
     tr = simulate(rd)
     travel = tr.pose[-1, 0] - tr.pose[0, 0]
-    assert abs(tr.counts[-1, 0] - travel / 0.082e-3) <= 1.0, (tr.counts[-1], travel / 0.082e-3)
+    pulse = COUNT_RAD * 0.05                       # 0.082 mm of ground travel a count, by hand (conftest)
+    assert abs(tr.counts[-1, 0] - travel / pulse) <= 1.0, (tr.counts[-1], travel / pulse)
     hinge = simulate(RunDef.from_keys({"controller": "pid", "odometer.sensor": "hinge"}))
     assert np.max(np.abs(tr.counts - hinge.counts)) <= 2
 
@@ -103,8 +105,8 @@ def test_trailing_odometers_over_count_because_the_sliding_contact_sinks():
     assert depth > 10 * depth0, (depth, depth0)                  # measured ~0.3 mm against 13 um
     predicted = depth / (2 * r - depth)
     # The prediction takes the median depth of the turn, the over-count integrates the depth as it varies
-    # (the sliding contact chatters), so they agree to tens of percent (measured 8 %), not exactly.
-    assert over > 0.004 and abs(over - predicted) < 0.3 * predicted, (over, predicted)
+    # (the sliding contact chatters), so they agree to 15 % (measured 8 %), not exactly.
+    assert over > 0.004 and abs(over - predicted) < 0.15 * predicted, (over, predicted)
     assert abs(over0) < 1e-3, over0
 
 
@@ -139,14 +141,14 @@ OPEN_LOOP_BEFORE = {"pid": (0.0126, 0.0046), "gpc": (0.0153, 0.0051), "lqmpc": (
 @pytest.mark.parametrize("law", ["pid", "gpc", "lqmpc"])
 def test_odometry_feedback_halves_the_cross_track_error(law):
     """On the model robot, Kanayama's law on the odometry estimate keeps the cross-track RMS (true pose) under
-    half of the open-loop figures before this work on the figure-eight and the rounded square, within 1 mm of
-    the same law on the true pose (the estimate is that good), and the final position error under 10 mm on the
-    square."""
+    half of the open-loop figures before this work on the figure-eight and the rounded square, within 0.2 mm of
+    the same law on the true pose (the estimate is that good: measured 0.07 mm at most), and the final position
+    error under 10 mm on the square."""
     for i, path in enumerate(("eight", "square")):
         _, fb = _path(law, path, "odometry")
         _, truth = _path(law, path, "truth")
         assert fb["cross_track_rms_m"] <= 0.5 * OPEN_LOOP_BEFORE[law][i], (law, path, fb["cross_track_rms_m"])
-        assert abs(fb["cross_track_rms_m"] - truth["cross_track_rms_m"]) < 1e-3, (law, path)
+        assert abs(fb["cross_track_rms_m"] - truth["cross_track_rms_m"]) < 2e-4, (law, path)
         if path == "square":
             assert fb["final_position_error_m"] < 0.010, (law, fb["final_position_error_m"])
 
@@ -240,6 +242,15 @@ def test_path_following_section(tmp_path):
     assert set(res["linear_model_lag"]) == {"eight", "square"}
     for p in ("eight", "square"):
         assert set(res["linear_model_lag"][p]) == set(LAWS)
+    # Pose feedback on the odometry beats the same robot's open loop, except GPC on the rounded square, whose
+    # open loop already follows it within 1.5 mm (its wheels late alike, the robot on the path): the outer loop's
+    # corrections there cost 0.2 mm. A known finding, asserted as it is so that a change to it is seen.
+    mdl = t["model"]
+    for path in ("eight", "square"):
+        for law in LAWS:
+            c = mdl[path][law]
+            better = c["odometry"]["cross_track_rms_m"] < c["none"]["cross_track_rms_m"]
+            assert better == ((law, path) != ("gpc", "square")), (law, path, c["odometry"], c["none"])
     assert (tmp_path / "figures" / "pathfollow_xy.png").stat().st_size > 10_000
     assert "## Path following with pose feedback" in "\n".join(lines)
 

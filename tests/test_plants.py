@@ -240,7 +240,8 @@ def test_recorded_body_poses_are_those_of_the_sample(sensor):
 def test_the_samples_are_mujocos_state_read_through_numpy(actuation):
     """The hot path reads MuJoCo's buffers and writes the trace through memoryviews; every value it writes is the
     state as numpy reads it from MjData at the same instant (wheel angles and speeds from qpos/qvel, the pose
-    from the free joint, yaw from its quaternion by the textbook formula, current by Eq. (1) with L = 0)."""
+    from the free joint, yaw from its quaternion by the textbook formula, current by Eq. (1) with L = 0 from the
+    voltage this test applied and the paper's Fig. 4 motor constants typed here)."""
     import math
 
     from wmr_sim.plants import Sample
@@ -250,7 +251,8 @@ def test_the_samples_are_mujocos_state_read_through_numpy(actuation):
     out = Sample(30, 0)
     plant.reset()
     wheel0 = d.qpos[np.asarray(ix.wheel_qpos)].copy()
-    mot = plant.params.motor
+    R, KB = 4.5, 0.5335                   # ohm, V s/rad: paper Fig. 4 (EMG30)
+    applied = (0.0, 0.0)
     with plant.session():
         for k in range(30):
             plant.sample(out, k)
@@ -262,8 +264,9 @@ def test_the_samples_are_mujocos_state_read_through_numpy(actuation):
             assert out.pose[k, 0] == q[r] and out.pose[k, 1] == q[r + 1]
             assert out.pose[k, 2] == pytest.approx(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)), abs=1e-15)
             u = (2.0, -1.5) if k < 15 else (6.0, 6.0)
-            np.testing.assert_allclose(out.current[k], (np.array(plant._u) - mot.Kb * out.omega[k]) / mot.R, rtol=1e-15)
-            assert np.array_equal(out.y[k], out.counts[k] * plant.count_rad)
+            np.testing.assert_allclose(out.current[k], (np.array(applied) - KB * out.omega[k]) / R, rtol=1e-12)
+            np.testing.assert_allclose(out.y[k], out.counts[k] * COUNT_RAD, rtol=1e-12)
             plant.set_voltage(*u)
+            applied = u
             plant.advance(10)
     assert np.any(out.omega[-1] != 0.0) and np.any(out.counts != 0)        # it moved: the reads are not of a frozen state

@@ -77,18 +77,15 @@ def _timestep_figures(out):
 
 
 def test_report_numbers_meet_the_timestep_goal(out):
-    """Every Table 4 figure changes by less than 2 % with half the timestep, except those that a 0.02 % change
-    of the step height already moves by more than 2 % at a fixed timestep (a quantisation limit cycle's energy
-    at rest), which change with the timestep by no more than with that nudge, and the known misses below."""
+    """Every Table 4 figure changes by less than 2 % with half the timestep, except the known misses below. The
+    report does not count the figures a 0.02 % change of the step already moves by more than 2 %; this test
+    holds them to the goal all the same (they meet it today: an exemption up to the nudge's 23 % could not fail)."""
     res, figs = _timestep_figures(out)
     for key, (change, floor) in figs.items():
         if key in TIMESTEP_KNOWN_MISSES:
             continue
-        if key in res["timestep_not_counted"]:
-            assert floor > 2.0 and abs(change) <= floor, (key, change, floor)
-            assert key.split(".")[1].endswith(("energy_j", "energy_v2s")), key   # only energies at rest
-        else:
-            assert abs(change) < 2.0, (key, change)
+        assert abs(change) < 2.0, (key, change, floor)
+    assert not set(res["timestep_not_counted"]) & TIMESTEP_KNOWN_MISSES   # a miss is counted, not excused
     assert np.isfinite(res["identification"]["K"])
 
 
