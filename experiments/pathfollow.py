@@ -61,14 +61,17 @@ def spec() -> dict:
                      "odometer": {"sensor": [_sensor(e) for e in ROBOTS.values()]}}}
 
 
-def sideways_travel(pose) -> float:
-    """Total sideways travel [m] of the frame's origin (the axle's centre): the sum over samples of |the
-    displacement across the mean heading|, i.e. what the non-holonomic assumption of dead reckoning neglects."""
+def sideways_travel(pose) -> tuple[float, float]:
+    """Sideways travel [m] of the frame's origin (the axle's centre), what the non-holonomic assumption of dead
+    reckoning neglects: (gross, net). Gross is the sum over samples of |the displacement across the mean
+    heading|; net is the length of the sum of those displacements as world vectors, the position error that
+    skidding leaves to an estimate that is exact otherwise."""
     p = np.asarray(pose, dtype=float)
     dx, dy = np.diff(p[:, 0]), np.diff(p[:, 1])
     step = np.angle(np.exp(1j * np.diff(p[:, 2])))         # heading change per sample, across the +-pi cut
     psi = p[:-1, 2] + 0.5 * step
-    return float(np.sum(np.abs(-np.sin(psi) * dx + np.cos(psi) * dy)))
+    side = -np.sin(psi) * dx + np.cos(psi) * dy             # across the heading, along (-sin psi, cos psi)
+    return float(np.sum(np.abs(side))), float(math.hypot(np.sum(-side * np.sin(psi)), np.sum(side * np.cos(psi))))
 
 
 def _xy_figure(figdir: Path, traces: dict, slip) -> str:
@@ -122,12 +125,11 @@ def _lag_lines(mdl: dict, lin: dict) -> list[str]:
                      + ("as their cross-track errors do" if by_res == by_ct else
                         "but their cross-track errors " + " < ".join(CONTROLLER_LABELS[law] for law in by_ct)))
     text = "; ".join(words)
-    # Whose is the rest: the law's own loop (it stays on the linear model) or the robot's (it does not)?
-    own = [f"{CONTROLLER_LABELS[law]} on the {p} ({lin[p][law]['wheel_lag_residual_rms_rad']:.3f} of "
-           f"{mdl[p][law]['none']['wheel_lag_residual_rms_rad']:.3f} rad)" for p in mdl for law in LAWS
-           if lin[p][law]["wheel_lag_residual_rms_rad"] >= 0.5 * mdl[p][law]["none"]["wheel_lag_residual_rms_rad"]]
-    L += ["", text[0].upper() + text[1:] + ". Where at least half of the rest stays on the linear model, it is "
-          "the law's own loop, not the robot's physics: " + (", ".join(own) if own else "nowhere") + ".", ""]
+    # How much of the rest the law's own loop makes (it stays on the linear model, which has no robot physics).
+    shares = [f"{CONTROLLER_LABELS[law]} on the {p} {100 * lin[p][law]['wheel_lag_residual_rms_rad'] / r:.0f} %"
+              for p in mdl for law in LAWS if (r := mdl[p][law]["none"]["wheel_lag_residual_rms_rad"]) > 0]
+    L += ["", text[0].upper() + text[1:] + ". The rest on the linear model as a share of the rest on the robot: "
+          + ", ".join(shares) + ".", ""]
     return L
 
 
@@ -157,7 +159,7 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
                             "estimate_to_plan_m": float(math.hypot(*(tr.pose_est[-1, :2] - tr.plan.pose[-1, :2]))),
                             "odometry_drift_m": m["odometry_drift_m"],
                             "odometry_heading_drift_deg": m["odometry_heading_drift_deg"],
-                            "sideways_skid_m": sideways_travel(tr.pose),
+                            **dict(zip(("sideways_skid_m", "sideways_net_m"), sideways_travel(tr.pose))),
                             "peak_wheel_slip_rad": max(m["peak_slip_rad_left"], m["peak_slip_rad_right"])})
     slip = slips["model"][0]
     f = _xy_figure(figdir, traces, slip)
@@ -207,12 +209,12 @@ def pathfollow_section(out_dir: Path, executor: str = "local"):
                  f"{1e3 * v['sideways_skid_m']:.0f} | {v['peak_wheel_slip_rad']:.2f} |")
     sm = slips["model"][1]
     L += ["", "The driven wheels slip against the floor (true wheel angle against the odometer's estimate of it) "
-          "while the unpowered odometers keep measuring the frame, so the heading estimate stays within "
-          f"{abs(sm['odometry_heading_drift_deg']):.3f} deg of the truth. What drift is left "
-          f"({1e3 * sm['odometry_drift_m']:.1f} mm) is the frame skidding sideways on the slippery floor "
-          f"({1e3 * sm['sideways_skid_m']:.0f} mm of sideways travel of the axle's centre over the path, back and "
-          "forth): dead reckoning assumes the axle does not move sideways, and two odometers on the wheel line "
-          "cannot see it. The rest of the final error is the wheel laws' tracking error, which the robot sees "
+          "while the unpowered odometers keep measuring the frame, so the heading estimate ends within "
+          f"{abs(sm['odometry_heading_drift_deg']):.3f} deg of the truth. The drift left "
+          f"({1e3 * sm['odometry_drift_m']:.1f} mm) is the frame skidding sideways on the slippery floor: the axle's "
+          f"centre travels {1e3 * sm['sideways_skid_m']:.0f} mm sideways over the path, back and forth, and those "
+          f"sideways steps add up to {1e3 * sm['sideways_net_m']:.1f} mm as world displacements. Dead reckoning "
+          "assumes the axle does not move sideways, and two odometers on the wheel line cannot see it. The rest of the final error is the wheel laws' tracking error, which the robot sees "
           "(estimate against plan); read from the simulated hinges, the drift of the turns adds an error it "
           "cannot see.", ""]
     return L, jsonable({"table": table, "linear_model_lag": lin, "slip": {k: v for k, (_, v) in slips.items()},

@@ -154,14 +154,19 @@ def test_odometry_feedback_halves_the_cross_track_error(law):
 
 
 def test_sideways_travel_by_hand():
-    """Driving straight ahead skids nothing; sliding 1 cm across the heading at each of 10 samples skids 10 cm."""
+    """Driving straight ahead skids nothing; sliding 1 cm across the heading at each of 10 samples skids 10 cm,
+    gross and net; sliding 5 samples one way and 5 back skids 10 cm gross and nothing net."""
     from experiments.pathfollow import sideways_travel
     s = np.linspace(0.0, 1.0, 11)
     ahead = np.column_stack([s * math.cos(2.0), s * math.sin(2.0), np.full(11, 2.0)])
-    assert sideways_travel(ahead) == pytest.approx(0.0, abs=1e-12)
+    assert sideways_travel(ahead) == pytest.approx((0.0, 0.0), abs=1e-12)
     across = 2.0 + math.pi / 2
     side = np.column_stack([0.1 * s * math.cos(across), 0.1 * s * math.sin(across), np.full(11, 2.0)])
-    assert sideways_travel(side) == pytest.approx(0.1, rel=1e-9)
+    assert sideways_travel(side) == pytest.approx((0.1, 0.1), rel=1e-9)
+    back = np.concatenate([s[:6], s[4::-1]])           # 0 .. 0.5 .. 0
+    there_and_back = np.column_stack([0.1 * back * math.cos(across), 0.1 * back * math.sin(across), np.full(11, 2.0)])
+    gross, net = sideways_travel(there_and_back)
+    assert gross == pytest.approx(0.1, rel=1e-9) and net == pytest.approx(0.0, abs=1e-12)
 
 
 def test_kanayama_offsets_by_hand():
