@@ -52,7 +52,7 @@ SAMPLES_REPORT = 10
 #: Delays of the delay study [s]: 0 to just under the 10 ms period.
 DELAYS_S = (0.0, 0.002, 0.004, 0.006, 0.008, 0.0099)
 #: The middle delay of the report's table [s] (LQ-MPC's PIC32 time).
-DELAY_MID_S = 0.004
+DELAY_MID_S = PIC32_DELAY_S["lqmpc"]
 #: A delay degrades a law when its peak input exceeds the delay-free one by this factor (or it leaves the
 #: overshoot band).
 INPUT_RISE_MAX = 1.2

@@ -28,7 +28,6 @@ from .paper import CONTROLLER_LABELS, TABLE4
 __all__ = ["CONTROLLERS", "runs", "table4", "format_table4"]
 
 CONTROLLERS = ("pid", "gpc", "lqmpc")
-STEP_COLUMNS = STEP_METRICS
 
 
 def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS,
@@ -74,8 +73,8 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
             tr_lin = simulate(lin_defs[name], plant=lin) if lin is not None else None
             tr = simulate(defs[name], plant=mj, controllers=ctrls)
         m = trace_metrics(tr, defs[name])
-        row = {k: m[k + "_left"] for k in STEP_COLUMNS}
-        row["right_wheel"] = {k: m[k + "_right"] for k in STEP_COLUMNS}
+        row = {k: m[k + "_left"] for k in STEP_METRICS}
+        row["right_wheel"] = {k: m[k + "_right"] for k in STEP_METRICS}
         row["fallbacks"] = m["fallbacks"]
         if mj is not None:
             row["final_error_counts"] = m["final_error_counts_left"]

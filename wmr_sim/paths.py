@@ -128,8 +128,10 @@ def arc_steps(ds, dpsi, pose0=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, 
     """Poses (x, y, heading) after each of a sequence of circular arcs, from ``pose0``.
 
     Arc i has length ``ds[i]`` and turns by ``dpsi[i]``: exactly, its chord is ds sinc(dpsi / 2) along the
-    heading at its middle, psi + dpsi / 2. The one exact-arc integration of the project: paths are built
-    from their curvature with it and odometry dead-reckons with it (:mod:`wmr_sim.odometry`).
+    heading at its middle, psi + dpsi / 2. Paths are built from their curvature with it and odometry
+    dead-reckons a whole trace with it (:mod:`wmr_sim.odometry`); its per-sample twin, for pose feedback, is
+    :meth:`wmr_sim.odometry.OdometryEstimator.update` (scalar, no numpy call per sample; the two are tested to
+    agree).
     """
     ds, dpsi = np.asarray(ds, dtype=float), np.asarray(dpsi, dtype=float)
     psi = pose0[2] + np.cumsum(dpsi)

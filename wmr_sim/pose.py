@@ -58,6 +58,8 @@ class PoseFeedback:
         Factor on the odometer distances the estimator assumes (1: calibrated).
     gains : dict, optional
         k_x, k_y, k_psi (default :data:`GAINS`).
+    ts : float
+        Control period [s] (default the paper's 0.01 s).
     """
 
     def __init__(self, plan, mode: str, wheel_radius: float, track_width: float, odometer_track: float,

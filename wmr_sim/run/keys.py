@@ -394,7 +394,7 @@ def parse_text(p: Param, text: str, where: str):
     from controllers.errors import TuningError
     from controllers.registry import KINDS, infer_value, parse_value
     s = text.strip()
-    if p.kind in ("str", "path_or_none") or (p.kind == "delay" and s in p.choices):
+    if p.kind in ("str", "path_or_none"):
         return check_value(p, s, where)
     if p.kind in KINDS:
         try:
