@@ -69,6 +69,7 @@ from wmr_sim.run.simulate import pose_metrics  # noqa: E402
 from wmr_sim.store import jsonable  # noqa: E402
 
 from .figures import _save, _style  # noqa: E402
+from .pathfollow import T0 as PATHFOLLOW_T0  # noqa: E402
 
 __all__ = ["KEYS", "LABELS", "SPECS", "TPOLE", "build", "one_wheel_disturbance", "noise_tfilter", "stiction",
            "path_tracking", "disturbance_run", "noise_run", "step_run", "path_run", "beyond_section", "SECTIONS"]
@@ -115,8 +116,9 @@ REST_WINDOW = 1.5
 # Path section.
 #: The paths driven, by their names in wmr_sim.paths.NAMED (the runs' setpoint.path).
 PATHS = ("eight", "square")
-#: The paths' speed profile: the run keys' defaults (path.*), 0.5 s of rest first.
-PATH_T0 = 0.5
+#: The paths' speed profile: the run keys' defaults (path.*), after the rest the path-following study starts
+#: its runs with (its open-loop cells are these runs: one start time for both).
+PATH_T0 = PATHFOLLOW_T0
 PATH_LIMITS = {**{k: parameters()[f"path.{k}"].default for k in ("v_max", "a_max", "a_lat")}, "t0": PATH_T0,
                "hold": parameters()["path.hold"].default}
 

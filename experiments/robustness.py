@@ -82,16 +82,15 @@ def population_spec(samples: int = SAMPLES_REPORT) -> dict:
 
 
 def _distributions(doc: dict) -> str:
-    """The random table of a spec in words: 'model.mass_scale x U(0.8, 1.2), ...'."""
-    def flat(t, pre=""):
-        for k, v in t.items():
-            if isinstance(v, dict) and not ({"uniform", "normal", "loguniform"} & set(v)):
-                yield from flat(v, f"{pre}{k}.")
-            elif isinstance(v, dict):
-                (kind, args), = [(d, v[d]) for d in ("uniform", "normal", "loguniform") if d in v]
-                letter = {"uniform": "U", "normal": "N", "loguniform": "logU"}[kind]
-                yield f"{pre}{k} {'x ' if v.get('relative') else ''}{letter}({args[0]:g}, {args[1]:g})"
-    return ", ".join(flat({k: v for k, v in doc["random"].items() if k != "samples"}))
+    """The random table of a spec in words, from the parsed distributions (every kind the spec parser takes):
+    'model.mass_scale U(0.8, 1.2), model.tyre_friction x U(0.7, 1.3), ...'."""
+    letter = {"uniform": "U", "normal": "N", "loguniform": "logU", "randint": "randint", "choice": "one of "}
+    out = []
+    for path, d in parse_spec(doc, source="robustness").random.items():
+        args = ", ".join(f"{a:g}" if isinstance(a, (int, float)) and not isinstance(a, bool) else str(a)
+                         for a in d.args)
+        out.append(f"{path} {'x ' if d.relative else ''}{letter[d.kind]}({args})")
+    return ", ".join(out)
 
 
 def _runs(doc: dict) -> list[dict]:

@@ -93,3 +93,14 @@ def test_the_shipped_full_study_is_the_reports_population_with_more_robots():
     small = expand(parse_spec(rb.population_spec(3), source="small"))
     first = [r["config"] for r in full if r["config"]["sample"] < 3]
     assert [r["config"] for r in small] == first
+
+
+def test_the_report_words_every_kind_of_distribution_the_spec_takes():
+    """The population's distributions in the report text come from the parsed spec: a randint or a choice is
+    worded too (a hand-made reading of the TOML knew three kinds and dropped the others)."""
+    from experiments import robustness as rb
+    doc = {"sweep": {"name": "d"}, "grid": {"controller": ["gpc"]},
+           "random": {"samples": 2, "model": {"mass_scale": {"uniform": [0.8, 1.2]}},
+                      "gpc": {"ny": {"randint": [20, 30]}, "solver": {"choice": ["daqp", "osqp"]}}}}
+    words = rb._distributions(doc)
+    assert words == "model.mass_scale U(0.8, 1.2), gpc.ny randint(20, 30), gpc.solver one of (daqp, osqp)", words
