@@ -153,6 +153,11 @@ def pid_loop(model: DiscreteModel | None = None, **tuning) -> ct.TransferFunctio
     return pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], model.ts) * model.tf
 
 
+def _continuous_plant(model: DiscreteModel | None) -> ct.TransferFunction:
+    """The continuous G(s) ``model`` was discretised from; Eq. (5) if it is None or carries none."""
+    return model.G if model is not None and model.G is not None else black_box_tf()
+
+
 def pid_phase_margin(model: DiscreteModel | None = None, continuous: bool = False, **tuning) -> dict:
     """Phase margin [deg] and crossover [rad/s] of the PID loop.
 
@@ -160,7 +165,8 @@ def pid_phase_margin(model: DiscreteModel | None = None, continuous: bool = Fals
     ----------
     continuous : bool
         False (default): discrete loop C(z) G(z) at the model's Ts (what runs).
-        True: the analogue loop C(s) G(s) of Eq. (5), the design the paper's
+        True: the analogue loop C(s) G(s) with G the model's continuous plant
+        (Eq. 5 when ``model`` is None or carries none), the design the paper's
         80 degrees refers to.
 
     Returns
@@ -171,7 +177,7 @@ def pid_phase_margin(model: DiscreteModel | None = None, continuous: bool = Fals
     import control as ct   # lazily: python-control takes ~1 s to import
     t = {**{k: PID_DEFAULTS[k] for k in ("kp", "tau_i", "tau_d", "n")}, **tuning}
     if continuous:
-        L = pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], None) * black_box_tf()
+        L = pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], None) * _continuous_plant(model)
     else:
         L = pid_loop(model, **t)
     gm, pm, wcg, wcp = ct.margin(L)
@@ -328,7 +334,7 @@ def nichols_chart(path, model: DiscreteModel | None = None, **tuning):
 
     t = {**{k: PID_DEFAULTS[k] for k in ("kp", "tau_i", "tau_d", "n")}, **tuning}
     Ld = pid_loop(model, **t)
-    Lc = pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], None) * black_box_tf()
+    Lc = pid_tf(t["kp"], t["tau_i"], t["tau_d"], t["n"], None) * _continuous_plant(model)
     pmd = pid_phase_margin(model, **t)["pm_deg"]
     pmc = pid_phase_margin(model, continuous=True, **t)["pm_deg"]
     nyq = np.pi / Ld.dt

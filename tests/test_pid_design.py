@@ -6,7 +6,7 @@ import control as ct
 
 from controllers import TuningError
 from controllers.models import eq5_model
-from controllers.pid import PID, pid_design, pid_tf
+from controllers.pid import PID, pid_design, pid_phase_margin, pid_tf
 
 # Huynh, Verlinden, Vande Wouwer (2017), Table 3 (discrete-time parallel PID parameters) and Eq. (5).
 TABLE3 = {"kp": 10.7910, "tau_i": 1.2416, "tau_d": 0.0932, "n": 8.1766}   # V/rad, s, s, -
@@ -66,6 +66,12 @@ def test_design_on_another_plant_has_80_deg_by_control_margin():
     pm, wc = margins(K2, TAU2, **d)
     assert pm == pytest.approx(80.0, abs=1e-6)
     assert wc == pytest.approx(20.04 * TAU5 / TAU2, rel=2e-3)   # the crossover scales as 1 / tau
+
+
+def test_phase_margin_of_the_design_by_pid_phase_margin_on_its_model():
+    d = pid_design(K2, TAU2)
+    assert pid_phase_margin(eq5_model(K2, TAU2), continuous=True, **d)["pm_deg"] == pytest.approx(80.0, abs=1e-3)
+    assert pid_phase_margin(continuous=True, **d)["pm_deg"] != pytest.approx(80.0, abs=1.0)   # on Eq. 5: not
 
 
 def test_design_on_another_plant_discrete_step_settles_without_overshoot():
