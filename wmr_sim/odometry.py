@@ -1,9 +1,11 @@
 """Odometry: the robot's pose estimated from its two odometer counts, as the real robot must.
 
 Differential-drive dead reckoning with exact arc integration per sample. The
-spring-loaded odometer wheels roll along the frame's x axis at lateral offsets
-+-b_o/2 (b_o: their track, from the MJCF body positions), so between two samples
-the ground distances they measure, ds_l and ds_r, give
+wheels the counts come from roll along the frame's x axis at lateral offsets
++-b_o/2: the spring-loaded odometer wheels (``odometer.sensor`` "rolling" or
+"hinge"; b_o their track from the MJCF body positions) or the drive wheels
+(``"motor"``; b_o the track width). ``MujocoPlant.odometry_track`` is that b_o.
+Between two samples the ground distances they measure, ds_l and ds_r, give
 
 .. math::  \\Delta s = (\\Delta s_r + \\Delta s_l) / 2, \\qquad
            \\Delta\\psi = (\\Delta s_r - \\Delta s_l) / b_o
@@ -16,10 +18,13 @@ a constant turn rate over the interval),
 
 (sinc(a) = sin(a)/a). A point's rolling speed along x is v - omega y_p whatever
 its position along x, so the odometers' longitudinal offset from the axle does
-not enter. The distances come from the counts: ds = dcounts x 0.082 mm (the
-plant's ``y`` is the wheel-angle estimate counts x count_rad, so ds = dy x
-r_wheel). A miscalibrated estimator (``odometry.track_scale``,
-``odometry.distance_scale``) shows how odometry errors grow.
+not enter. The distances come from the counts: ds = dcounts x 0.082 mm for the
+odometer wheels, dcounts x 2 pi r_wheel / counts_per_rev for the motor encoders
+(either way the plant's ``y`` is the wheel-angle estimate counts x count_rad, so
+ds = dy x r_wheel). Motor encoders count the drive wheels' turning, slip
+included, so their odometry drifts by the wheels' slip. A miscalibrated
+estimator (``odometry.track_scale``, ``odometry.distance_scale``) shows how
+odometry errors grow.
 
 References
 ----------

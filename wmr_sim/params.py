@@ -88,27 +88,32 @@ class FrictionParams:
 
 @dataclass(frozen=True)
 class OdometerParams:
-    """ISC3004 odometer (paper section 2).
+    """ISC3004 odometer (paper section 2), or encoders on the drive wheels' shafts.
 
     Attributes
     ----------
     counts_per_rev : int
-        Pulses per revolution [1/rev]; paper section 2.
+        Pulses per revolution [1/rev] of the wheel the encoder turns with: the odometer wheel (1440,
+        paper section 2) for ``"rolling"`` and ``"hinge"``, the drive wheel for ``"motor"`` (e.g. 4096).
     pulse_length : float
-        Ground distance per pulse [m] (0.082 mm); paper section 2.
+        Ground distance per pulse [m] (0.082 mm); paper section 2. Sets the odometer wheel's radius; not
+        used by the ``"motor"`` sensor.
     noise_std_counts : float
-        Standard deviation of additive measurement noise [counts] (0: none); beyond the paper.
-    sensor : {"rolling", "hinge"}
+        Standard deviation of additive measurement noise [counts] (0: none), with every sensor; beyond the paper.
+    sensor : {"rolling", "hinge", "motor"}
         What the MuJoCo robot's encoder reads. ``"rolling"`` (default): the odometer wheel rolling
         without slip on the floor, as its spring bracket is built to make it (paper section 2): its
         angle relative to the frame is the ground travel of its centre along the frame's heading over
         its radius, less the frame's pitch. ``"hinge"``: the simulated wheel's own hinge angle, whose
         contact over-counts about 1 % whenever a turn drags the trailing wheel sideways (a MuJoCo
-        soft-contact artefact, robot_mjcf/README.md "Odometer position"). Beyond the paper.
+        soft-contact artefact, robot_mjcf/README.md "Odometer position"). ``"motor"``: an encoder on
+        each drive wheel's shaft, counting ``counts_per_rev`` per wheel revolution of the wheel hinge's
+        angle; it reads the wheel's turning, slip included, and needs no odometer wheels in the model.
+        Beyond the paper.
     """
 
     #: Values of :attr:`sensor`.
-    SENSORS = ("rolling", "hinge")
+    SENSORS = ("rolling", "hinge", "motor")
 
     counts_per_rev: int = 1440
     pulse_length: float = 0.082e-3
@@ -122,8 +127,17 @@ class OdometerParams:
 
     @property
     def rad_per_count(self) -> float:
-        """Odometer-wheel angle per count [rad]."""
+        """Angle per count [rad] of the wheel the encoder turns with (odometer wheel, or drive wheel for
+        ``"motor"``): 2 pi / counts_per_rev."""
         return 2.0 * math.pi / self.counts_per_rev
+
+    def wheel_rad_per_count(self, wheel_radius: float) -> float:
+        """Drive-wheel angle estimate per count [rad]: 2 pi / counts_per_rev for ``"motor"``; for the
+        odometer wheels, their angle per count times r_odo / r_wheel (DESIGN.md section 3), i.e.
+        pulse_length / ``wheel_radius`` [m]."""
+        if self.sensor == "motor":
+            return self.rad_per_count
+        return self.rad_per_count * self.radius / wheel_radius
 
 
 @dataclass(frozen=True)

@@ -21,9 +21,10 @@ import mujoco
 import numpy as np
 
 from controllers.models import K_PAPER, TAU_PAPER, TS_PAPER
+from robot_mjcf import SCENE_XML
 
 from . import actuation as _act
-from .errors import ConfigError, SimulationDiverged
+from .errors import ConfigError, ModelError, SimulationDiverged
 from .model import load_model
 from .params import DEFAULT, RobotParams
 
@@ -77,6 +78,9 @@ class Plant(ABC):
         Voltage limit [V].
     count_rad : float
         Wheel angle of one odometer count [rad]; 0 when the output is not quantised.
+    odometry_track : float
+        Lateral distance [m] between the wheels the measured output comes from (the track of dead
+        reckoning); nan where the plant has no geometry (the linear model).
     """
 
     timestep: float
@@ -87,6 +91,8 @@ class Plant(ABC):
     has_current: bool = False
     #: Wheel angle of one odometer count [rad] (0: the output is not quantised).
     count_rad: float = 0.0
+    #: Lateral distance [m] between the wheels the counts come from (nan: no geometry).
+    odometry_track: float = math.nan
 
     @abstractmethod
     def reset(self) -> None:
@@ -144,7 +150,8 @@ class LinearPlant(Plant):
     timestep : float
         Integration step [s]; default 0.01 (one step per control sample).
     quantise : bool
-        Quantise the measured angle to odometer counts (1640 urad of wheel a count).
+        Quantise the measured angle to the counts of ``params.odometer`` (1640 urad of wheel a count for
+        the paper's odometers; 2 pi / counts_per_rev for ``sensor = "motor"``).
     """
 
     name = "linear"
@@ -162,7 +169,7 @@ class LinearPlant(Plant):
             # Wheel-angle resolution of the odometers; the wheel radius comes from the MJCF (its one home).
             from .model import load_model
             wheel_radius = load_model()[1].wheel_radius
-            self.count_rad = params.odometer.rad_per_count * params.odometer.radius / wheel_radius
+            self.count_rad = params.odometer.wheel_rad_per_count(wheel_radius)
         self._a, self._b = self._zoh(timestep)                          # exact ZOH
         self.reset()
 
@@ -232,8 +239,21 @@ class MujocoPlant(Plant):
     """The 8-body MuJoCo robot with DC-motor actuation and quantised odometers.
 
     The encoders read the odometer wheels rolling on the floor (``params.odometer.sensor``
-    ``"rolling"``, default) or the simulated wheels' hinges (``"hinge"``); see
-    :class:`~wmr_sim.params.OdometerParams` and robot_mjcf/README.md, "Odometer position".
+    ``"rolling"``, default), the simulated odometer wheels' hinges (``"hinge"``), or the drive
+    wheels' hinges (``"motor"``: encoders on the wheel shafts, ``counts_per_rev`` a wheel
+    revolution); see :class:`~wmr_sim.params.OdometerParams` and robot_mjcf/README.md, "Odometer
+    position". ``"rolling"`` and ``"hinge"`` need the model's odometer wheels
+    (:data:`wmr_sim.model.ODOMETER`); ``"motor"`` reads a model without them.
+
+    Attributes
+    ----------
+    count_rad : float
+        Drive-wheel angle estimate of one count [rad]: pulse_length / r_wheel for the odometer
+        wheels, 2 pi / counts_per_rev for ``"motor"``.
+    odometry_track : float
+        Lateral distance [m] between the two wheels the counts come from: the odometer wheels'
+        (``index.odometer_track``) for ``"rolling"`` and ``"hinge"``, the drive wheels'
+        (``index.track_width``) for ``"motor"``. Odometry distance = r_wheel x ``y`` either way.
 
     Parameters
     ----------
@@ -303,17 +323,29 @@ class MujocoPlant(Plant):
         self._qpos, self._qvel = memoryview(d.qpos), memoryview(d.qvel)
         self._xpos, self._xmat = memoryview(d.xpos), memoryview(d.xmat)
         odo = params.odometer
+        if odo.sensor not in odo.SENSORS:
+            raise ConfigError(f"odometer.sensor: expected one of {', '.join(odo.SENSORS)}, got {odo.sensor!r}")
+        motor_enc = odo.sensor == "motor"
+        if not motor_enc and not ix.has_odometers:
+            raise ModelError(f"MJCF model {path or SCENE_XML}: odometer.sensor {odo.sensor!r} expected the odometer "
+                             f"wheels, missing {', '.join(ix.odometer_missing)}; set odometer.sensor = 'motor' "
+                             f"(encoders on the wheel shafts) for a model without them")
+        # Angle per count of the encoder's own wheel (odometer wheel, or drive wheel for "motor").
         self._rad_per_count = odo.rad_per_count
-        # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model.
-        self.count_rad = odo.rad_per_count * odo.radius / ix.wheel_radius
+        # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model;
+        # the drive wheel's own angle per count for "motor".
+        self.count_rad = odo.wheel_rad_per_count(ix.wheel_radius)
+        self.odometry_track = float(ix.track_width if motor_enc else ix.odometer_track)
         self._noise = float(odo.noise_std_counts)
         self._rng = rng if rng is not None else np.random.default_rng(0)
         self._wq = [int(a) for a in ix.wheel_qpos]
         self._wd = [int(a) for a in ix.wheel_dof]
         self._oq = [int(a) for a in ix.odo_qpos]
-        if odo.sensor not in odo.SENSORS:
-            raise ConfigError(f"odometer.sensor: expected one of {', '.join(odo.SENSORS)}, got {odo.sensor!r}")
         self._rolling = odo.sensor == "rolling"
+        # The hinges a "hinge" or "motor" encoder reads (qpos addresses), and their angles at reset.
+        self._sq = self._wq if motor_enc else self._oq
+        self._s0 = [0.0, 0.0]
+        self._odo_angle = [0.0, 0.0]    # encoder-wheel angles since reset [rad], written in place each sample
         self._ob = [int(b) for b in ix.odo_body]
         self._fb = int(ix.frame_body)
         self._r_odo = float(odo.radius)     # ground travel per radian: 1440 pulses of 0.082 mm (section 2)
@@ -356,11 +388,11 @@ class MujocoPlant(Plant):
                 m.dof_frictionloss[dof] = self.callback.coulomb
         self._u = [0.0, 0.0]
         self._energy = [0.0, 0.0]
+        self._odo_angle[0] = self._odo_angle[1] = 0.0
         if self._rolling:
-            self._odo_angle = [0.0, 0.0]
             self._rolling_reset()
         else:
-            self._odo0 = [float(d.qpos[a]) for a in self._oq]
+            self._s0[0], self._s0[1] = float(d.qpos[self._sq[0]]), float(d.qpos[self._sq[1]])
         self._wheel0 = [float(d.qpos[a]) for a in self._wq]
 
     def set_voltage(self, left: float, right: float) -> None:
@@ -398,11 +430,13 @@ class MujocoPlant(Plant):
         qpos, qvel = self._qpos, self._qvel
         o = out.views
         noise = self._noise
+        angles = self._odo_angle
         if self._rolling:
             self._rolling_angles()
-            angles = self._odo_angle
-        else:
-            angles = (qpos[self._oq[0]] - self._odo0[0], qpos[self._oq[1]] - self._odo0[1])
+        else:                                   # "hinge" (odometer hinges) or "motor" (wheel hinges)
+            sq, s0 = self._sq, self._s0
+            angles[0] = qpos[sq[0]] - s0[0]
+            angles[1] = qpos[sq[1]] - s0[1]
         exact = self._exact_energy
         kb, res = self._kb_r
         for j in (0, 1):
