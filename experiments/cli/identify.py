@@ -1,9 +1,51 @@
-"""``wmr-sim identify``: K / (tau s + 1) from 1 V steps on the MuJoCo robot (Figs. 5-6)."""
+"""``wmr-sim identify``: K / (tau s + 1) of Eq. (4) from voltage steps on the robot (section 3.2, Figs. 5-6).
+
+The staircase climbs from 0 V to the robot's supply (``motor.u_max``) in steps of ``--du`` (1 V), or
+through the ``--levels`` given; the result is compared with what the robot's own constants predict
+(:func:`wmr_sim.identify.predicted_model`), and with the paper's Eq. (5) on the paper's robot only.
+"""
 from __future__ import annotations
 
 from .common import print_json
 
-__all__ = ["add_parser", "cmd_identify"]
+__all__ = ["add_parser", "cmd_identify", "ACCEPTED_PREFIXES", "ACCEPTED_KEYS", "check_keys", "parse_levels"]
+
+#: The run keys identify reads: the plant and the robot it builds (wmr_sim.run.build_plant), and the seed of
+#: the odometer noise. Controller, set point, loop, power-stage and design keys play no part in it.
+ACCEPTED_PREFIXES = ("plant.", "model.", "motor.", "friction.", "odometer.")
+ACCEPTED_KEYS = ("seed",)
+
+
+def check_keys(keys: dict) -> None:
+    """Refuse a ``--set`` key identify does not use (ConfigError naming it and what is accepted)."""
+    from wmr_sim.errors import ConfigError
+    for k in keys:
+        if not (k.startswith(ACCEPTED_PREFIXES) or k in ACCEPTED_KEYS):
+            raise ConfigError(f"identify --set {k}: identify does not use this key; expected a robot key "
+                              f"({', '.join(p + '*' for p in ACCEPTED_PREFIXES)}) or {', '.join(ACCEPTED_KEYS)}, "
+                              f"got {k!r}")
+
+
+def parse_levels(text: str) -> list[float]:
+    """``"1,2,3"`` to voltages [V]; ConfigError on anything else."""
+    import math
+
+    from wmr_sim.errors import ConfigError
+    try:
+        out = [float(v) for v in text.split(",")]
+    except ValueError:
+        out = None
+    if not out or not all(math.isfinite(v) for v in out):
+        raise ConfigError(f"identify --levels: expected comma-separated voltages in V (e.g. 1,2,3), got {text!r}")
+    return out
+
+
+def _levels_text(levels: list[float]) -> str:
+    import numpy as np
+    d = np.diff(np.r_[0.0, levels])
+    if len(levels) > 2 and np.allclose(d, d[0], rtol=1e-9, atol=1e-12):
+        return f"{d[0]:g} V steps 0-{levels[-1]:g} V"
+    return "levels " + ", ".join(f"{v:g}" for v in levels) + " V"
 
 
 def cmd_identify(a) -> int:
@@ -12,12 +54,15 @@ def cmd_identify(a) -> int:
     keys = {"plant.kind": "mujoco", **({"plant.timestep": a.timestep} if a.timestep is not None else {})}
     rd = RunDef.from_keys(keys, where="identify")
     if a.set:
-        rd = rd.with_keys(split_pairs(a.set, "--set"), text=True)
+        extra = split_pairs(a.set, "--set")
+        check_keys(extra)
+        rd = rd.with_keys(extra, text=True)
+    levels = parse_levels(a.levels) if a.levels is not None else None
     if a.save:
         from wmr_sim.store import check_writable
         check_writable(a.save)
     plant = build_plant(rd)
-    r = identify(plant, hold=a.hold)
+    r = identify(plant, hold=a.hold, du=a.du, levels=levels, sample_period=a.sample_period)
     d = r.full_dict()
     if a.save:
         import hashlib
@@ -33,14 +78,29 @@ def cmd_identify(a) -> int:
         print_json(d)
         return 0
     what = "MuJoCo robot" if plant.name == "mujoco" else f"{plant.name} plant"
-    print(f"Identification on the {what} (1 V steps 0-12 V, 50 Hz, timestep {r.timestep * 1e3:g} ms)")
+    print(f"Identification on the {what}{', the paper' + chr(39) + 's' if r.paper_robot else ''}: "
+          f"{_levels_text(r.levels)}, {1 / r.sample_period:g} Hz, timestep {r.timestep * 1e3:g} ms, "
+          f"supply {plant.u_max:g} V")
+    if r.dropped_levels:
+        print(f"levels dropped (the loop cannot apply a usable step there): "
+              f"{', '.join(f'{v:g}' for v in r.dropped_levels)} V")
     print(f"{'wheel':6} {'step [V]':>10} {'dU eff [V]':>10} {'K [rad/s/V]':>12} {'tau [s]':>9}")
     for s in d["per_step"]:
-        print(f"{s['wheel']:6} {s['u_from_v']:4.0f}->{s['u_to_v']:<4.0f} {s['du_effective_v']:10.2f} "
+        print(f"{s['wheel']:6} {s['u_from_v']:4g}->{s['u_to_v']:<4g} {s['du_effective_v']:10.2f} "
               f"{s['K']:12.4f} {s['tau']:9.4f}")
+    for s in d["failed_steps"]:
+        print(f"{s['wheel']:6} {s['u_from_v']:4g}->{s['u_to_v']:<4g} not averaged: {s['reason']}")
     kc, tc = d["K_ci95"], d["tau_ci95"]
-    print(f"mean K   = {r.K:.4f} rad/s/V  (paper 1.715; {d['K_error_pct']:+.2f} %)  95 % CI [{kc[0]:.4f}, {kc[1]:.4f}]")
-    print(f"mean tau = {r.tau:.4f} s      (paper 0.09;  {d['tau_error_pct']:+.2f} %)  95 % CI [{tc[0]:.4f}, {tc[1]:.4f}]")
+    print(f"mean K   = {r.K:.4f} rad/s/V  95 % CI [{kc[0]:.4f}, {kc[1]:.4f}]")
+    print(f"mean tau = {r.tau:.4f} s      95 % CI [{tc[0]:.4f}, {tc[1]:.4f}]")
+    if d["K_pred"] is not None:
+        src = ("its own K and tau" if plant.name == "linear" else
+               "Km / (Km Kb + R B) and J_eq R / (Km Kb + R B) from its motor constants and model inertia")
+        print(f"this robot's prediction ({src}): K = {d['K_pred']:.4f} rad/s/V ({d['K_pred_error_pct']:+.2f} %), "
+              f"tau = {d['tau_pred']:.4f} s ({d['tau_pred_error_pct']:+.2f} %)")
+    if r.paper_robot:
+        print(f"paper (Eq. 5): K = {d['K_paper']:g} rad/s/V ({d['K_error_pct']:+.2f} %), "
+              f"tau = {d['tau_paper']:g} s ({d['tau_error_pct']:+.2f} %)")
     for side, f in d["arx"].items():
         print(f"ARX fit of the CARIMA model ({side} wheel): K = {f['K']:.4f} rad/s/V, tau = {f['tau']:.4f} s")
     print(f"wheel slip over the run (true wheel vs odometer): {r.slip_pct:.3f} %")
@@ -50,13 +110,22 @@ def cmd_identify(a) -> int:
 
 
 def add_parser(sub) -> None:
-    s = sub.add_parser("identify", help="identify K / (tau s + 1) from 1 V steps on the MuJoCo robot (Figs. 5-6)")
+    s = sub.add_parser("identify", help="identify K / (tau s + 1) from voltage steps on the robot (Figs. 5-6)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--timestep", type=float, default=None, help="physics timestep [s] (default 0.001)")
     s.add_argument("--hold", type=float, default=1.0, help="duration of each voltage level [s]")
-    s.add_argument("--save", metavar="model.json", help="write K, tau, their intervals, the steps, the robot's run "
-                                                        "keys and the MJCF's hash: a design.model for runs")
+    s.add_argument("--du", type=float, default=None,
+                   help="step of the automatic staircase [V] (default 1), which climbs to the robot's supply "
+                        "motor.u_max")
+    s.add_argument("--levels", metavar="V1,V2,...", default=None,
+                   help="the levels [V] above the friction compensation to climb from 0 V instead, e.g. 1,2,3; "
+                        "a level the supply cannot reach is refused")
+    s.add_argument("--sample-period", type=float, default=0.02, dest="sample_period",
+                   help="odometer sampling period [s] (default 0.02: the paper's 50 Hz)")
+    s.add_argument("--save", metavar="model.json", help="write K, tau, their intervals, the prediction, the steps, "
+                                                        "the robot's run keys and the MJCF's hash: a design.model "
+                                                        "for runs")
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="robot run keys (model.*, motor.*, friction.*, odometer.*, plant.*): identify a variant "
-                        "(plant.kind=linear identifies G(s) itself: a check of the fit)")
+                   help="robot run keys (plant.*, model.*, motor.*, friction.*, odometer.*, seed; others are "
+                        "refused): identify a variant (plant.kind=linear identifies G(s) itself: a check of the fit)")
     s.set_defaults(func=cmd_identify)
