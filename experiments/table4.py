@@ -21,7 +21,7 @@ from wmr_sim.errors import ConfigError
 from wmr_sim.run import PAPER_STEP, TS, RunDef, build_controllers, build_plant, controller_params, simulate, \
     trace_metrics
 from wmr_sim.run.keys import PLANT_KINDS
-from wmr_sim.run.simulate import STEP_METRICS
+from wmr_sim.run.simulate import STEP_METRICS, design_model
 
 from .paper import CONTROLLER_LABELS, TABLE4
 
@@ -31,19 +31,28 @@ CONTROLLERS = ("pid", "gpc", "lqmpc")
 
 
 def runs(plant: str = "linear", timestep: float | None = None, names=CONTROLLERS,
-         amplitude: float | None = None) -> dict[str, RunDef]:
+         amplitude: float | None = None, keys: dict | None = None, text: bool = False) -> dict[str, RunDef]:
     """Table 4 as run definitions: each controller (its default tuning) on the paper's step
-    (``amplitude`` [rad]: another step height, e.g. to measure how sensitive a figure is)."""
-    keys = {"plant.kind": plant}
+    (``amplitude`` [rad]: another step height, e.g. to measure how sensitive a figure is; ``keys``: more run
+    keys, e.g. a robot profile's, typed or, with ``text``, as from ``--set``)."""
+    base = {"plant.kind": plant}
     if plant == "mujoco" and timestep is not None:
-        keys["plant.timestep"] = timestep
+        base["plant.timestep"] = timestep
     if amplitude is not None:
-        keys["setpoint.amplitude"] = amplitude
-    return {name: RunDef.from_keys({"controller": name, **keys}, where="table4") for name in names}
+        base["setpoint.amplitude"] = amplitude
+    extra = dict(keys or {})
+    if "controller" in extra:
+        raise ConfigError("table4: controller: Table 4 runs each of --controllers; give them there")
+    out = {}
+    for name in names:
+        rd = RunDef.from_keys({"controller": name, **base}, where="table4")
+        out[name] = rd.with_keys(extra, text=text) if extra else rd
+    return out
 
 
 def table4(plant: str = "linear", timestep: float | None = None, with_traces: bool = False,
-           names: tuple[str, ...] = CONTROLLERS, amplitude: float | None = None, linear: bool = True) -> dict:
+           names: tuple[str, ...] = CONTROLLERS, amplitude: float | None = None, linear: bool = True,
+           keys: dict | None = None, text_keys: dict | None = None) -> dict:
     """Run Table 4 on ``plant`` ("linear" or "mujoco"); return every number as one dict.
 
     ``names`` are the controllers (their default tuning: the paper's for the
@@ -51,7 +60,9 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
     ``"lqmpc-mimo"`` for the coupled law or an outside ``"module:Class"``.
     On MuJoCo the linear plant is run too, for the RMS output difference
     ("almost identical" responses, paper sections 4-6), unless ``linear`` is false (a study that reads
-    only the MuJoCo figures, e.g. at another timestep).
+    only the MuJoCo figures, e.g. at another timestep). ``keys`` (typed, e.g. a robot profile's) and then
+    ``text_keys`` (as from ``--set``) are set on every run: on another robot than the paper's, the
+    linear plant is the design model of the MuJoCo runs (its K and tau) and runs the same laws.
     """
     names = tuple(names)
     if not names or names[0] != "pid":
@@ -60,8 +71,17 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         raise ConfigError(f"plant: expected 'linear' or 'mujoco', got {plant!r}")
     t0 = PAPER_STEP["t0"]
     rows, traces, params = {}, {}, {}
-    defs = runs(plant, timestep, names, amplitude)
-    lin_defs = runs("linear", None, names, amplitude) if plant == "mujoco" else defs
+    defs = runs(plant, timestep, names, amplitude, keys)
+    if text_keys:
+        defs = {n: rd.with_keys(text_keys, text=True) for n, rd in defs.items()}
+    dm = None
+    if plant == "mujoco":
+        # The linear twin: Eq. 5 for the paper's robot, the runs' design model on another robot.
+        dm = design_model(defs[names[0]])
+        lin_keys = {} if dm is None else {"plant.K": dm[1]["K"], "plant.tau": dm[1]["tau"]}
+        lin_defs = runs("linear", None, names, amplitude, lin_keys)
+    else:
+        lin_defs = defs
     mj = build_plant(defs[names[0]]) if plant == "mujoco" else None
     lin = build_plant(lin_defs[names[0]]) if mj is None or linear else None
     for name in names:
@@ -70,7 +90,8 @@ def table4(plant: str = "linear", timestep: float | None = None, with_traces: bo
         if mj is None:
             tr = tr_lin = simulate(defs[name], plant=lin, controllers=ctrls)
         else:
-            tr_lin = simulate(lin_defs[name], plant=lin) if lin is not None else None
+            lin_ctrls = None if dm is None else build_controllers(defs[name])   # the same laws, designed alike
+            tr_lin = simulate(lin_defs[name], plant=lin, controllers=lin_ctrls) if lin is not None else None
             tr = simulate(defs[name], plant=mj, controllers=ctrls)
         m = trace_metrics(tr, defs[name])
         row = {k: m[k + "_left"] for k in STEP_METRICS}

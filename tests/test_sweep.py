@@ -264,6 +264,7 @@ def test_model_variations_reach_the_compiled_mujoco_model():
     """Independent check: masses, friction, contact and armature in MjModel, motor constants in the params."""
     from wmr_sim.plants import MujocoPlant
     from wmr_sim.sweep.worker import build_plant
+    from wmr_sim.tyre import tyre_load_n
     nominal = MujocoPlant(settle=0.0)
     m0 = nominal.model
     cfg = {"model.mass_scale": 1.2, "model.tyre_friction": 0.5, "model.tyre_stiffness": 2e5,
@@ -277,7 +278,8 @@ def test_model_variations_reach_the_compiled_mujoco_model():
     for g in ("left_tyre", "right_tyre"):
         gid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g)
         assert m.geom_friction[gid][0] == 0.5
-        assert m.geom_solref[gid][0] == pytest.approx(-2e5 / (10 / 9.81))
+        # direct solref per unit of the mass one tyre carries at rest (tests/test_profile.py checks that load)
+        assert m.geom_solref[gid][0] == pytest.approx(-2e5 / (tyre_load_n() / 9.81))
         assert m.geom_solref[gid][1] == m0.geom_solref[gid][1]
     assert m.dof_armature[p.index.wheel_dof] == pytest.approx([2.5e-3, 2.5e-3])
     assert p.params.motor.R == 5.0 and nominal.params.motor.R == 4.5

@@ -43,6 +43,7 @@ __all__ = ["Expectation", "Check", "CheckSpec", "load_checks", "parse_checks", "
 
 BOUND_KEYS = ("min", "max", "quantile")
 TOP_TABLES = {"controllers": "optional short names of outside controllers: name = \"module:Class\"",
+              "defaults": "optional keys every check shares (run keys, robot = \"FILE\", random.*, expect.*)",
               "check": "one [check.<name>] table per check"}
 
 
@@ -127,11 +128,16 @@ def _expectation(metric: str, bounds, where: str, population: bool) -> Expectati
     return Expectation(metric, cols, lo, hi, q)
 
 
-def _check(name: str, table, source: str, aliases: dict) -> Check:
+def _flat_check(table) -> dict:
+    return flatten(table, "", lambda p, d: (p.startswith("expect.") and p.count(".") == 1) or _is_dist(d))
+
+
+def _check(name: str, table, source: str, aliases: dict, defaults: dict | None = None, folder=None,
+           robot=None) -> Check:
     where = f"{source}: [check.{name}]"
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: expected a table, got {table!r} ({_tname(table)})")
-    flat = flatten(table, "", lambda p, d: (p.startswith("expect.") and p.count(".") == 1) or _is_dist(d))
+    flat = {**(defaults or {}), **_flat_check(table)}
     expect = {k[len("expect."):]: v for k, v in flat.items() if k.startswith("expect.")}
     if "expect" in flat:
         raise ConfigError(f"{where}: expect: expected a table of metric = {{ min, max }}, got {flat['expect']!r}")
@@ -143,7 +149,8 @@ def _check(name: str, table, source: str, aliases: dict) -> Check:
     if not expect:
         raise ConfigError(f"{where}: expected at least one expect.<metric> = {{ min = ..., max = ... }}")
     doc = {"base": base_raw, "random": _nest(rnd_raw)}
-    base, _, random, samples = parse_doc_runs(doc, where, aliases, {"base": "", "random": "random."})
+    base, _, random, samples = parse_doc_runs(doc, where, aliases, {"base": "", "random": "random."},
+                                              folder=folder, robot=robot)
     spec = Spec(name=name, seed=seed, base=base, random=random, samples=samples, source=where, aliases=aliases)
     check_tuning_owners(list(base) + list(random), spec.controllers, aliases, where, "check")
     runs = expand(spec)
@@ -169,14 +176,20 @@ def _nest(flat: dict) -> dict:
     return out
 
 
-def parse_checks(doc: dict, source: str = "check spec") -> CheckSpec:
-    """Validate a check spec given as a dict (the parsed TOML)."""
+def parse_checks(doc: dict, source: str = "check spec", folder=None, robot=None) -> CheckSpec:
+    """Validate a check spec given as a dict (the parsed TOML); paths resolve from ``folder`` (the spec's),
+    ``robot`` is a robot profile under every check (``--robot``)."""
     check_tables(doc, source, TOP_TABLES)
     aliases = parse_aliases(doc.get("controllers"), source)
     checks = doc.get("check")
     if not isinstance(checks, dict) or not checks:
         raise ConfigError(f"{source}: expected at least one [check.<name>] table")
-    cs = CheckSpec([_check(n, t, source, aliases) for n, t in checks.items()], aliases, source)
+    defaults = _flat_check(doc.get("defaults", {}))
+    if robot is not None and "robot" in defaults:
+        raise ConfigError(f"{source}: robot: given both by --robot ({robot}) and by [defaults] "
+                          f"({defaults['robot']}); give it once")
+    cs = CheckSpec([_check(n, t, source, aliases, defaults, folder, robot) for n, t in checks.items()], aliases,
+                   source)
     total = sum(len(c.runs) for c in cs.checks)
     if total > RUNS_MAX:
         raise ConfigError(f"{source}: {total} runs in all: expected at most {RUNS_MAX} in one check spec "
@@ -184,10 +197,11 @@ def parse_checks(doc: dict, source: str = "check spec") -> CheckSpec:
     return cs
 
 
-def load_checks(path: str | Path) -> CheckSpec:
-    """Read and validate a TOML check spec (raises :class:`ConfigError`)."""
+def load_checks(path: str | Path, robot: str | Path | None = None) -> CheckSpec:
+    """Read and validate a TOML check spec (raises :class:`ConfigError`); paths in it resolve from its folder,
+    ``robot`` is a robot profile under every check (``--robot``)."""
     doc, _ = read_toml(path, "check spec")
-    return parse_checks(doc, source=str(path))
+    return parse_checks(doc, source=str(path), folder=Path(path).parent, robot=robot)
 
 
 # -- evaluation -------------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ import json
 import sys
 import xml.etree.ElementTree as ET
 
-from .common import print_json
+from .common import add_robot_option, print_json
 
 __all__ = ["add_parser", "cmd_check", "junit_xml", "markdown"]
 
@@ -63,7 +63,7 @@ def cmd_check(a) -> int:
 
     if not (a.rtol >= 0 and a.rtol < float("inf")):
         raise ConfigError(f"--rtol: expected a finite number >= 0, got {a.rtol!r}")
-    cs = load_checks(a.spec)                     # every key, metric and controller checked before any run
+    cs = load_checks(a.spec, robot=a.robot)      # every key, metric and controller checked before any run
     from wmr_sim.store import check_writable
     for path in (a.junit, a.markdown):
         if path:
@@ -92,6 +92,7 @@ def add_parser(sub) -> None:
     s = sub.add_parser("check", help="step-response gates from a TOML check spec (docs/checks.md); exit 0 when "
                                      "all pass, 1 when any fails, 2 on a bad spec")
     s.add_argument("spec", metavar="SPEC.toml")
+    add_robot_option(s)
     s.add_argument("--junit", metavar="FILE", help="write a JUnit XML report (one testcase per check)")
     s.add_argument("--markdown", metavar="FILE", help="write a Markdown table (for a CI job summary)")
     s.add_argument("--json", action="store_true", help="print one JSON object (also a --baseline file)")

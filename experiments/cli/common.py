@@ -6,7 +6,7 @@ import json
 
 from wmr_sim.store import jsonable
 
-__all__ = ["Parser", "UsageError", "print_json", "add_controller_options", "one_line"]
+__all__ = ["Parser", "UsageError", "print_json", "add_controller_options", "one_line", "add_robot_option", "robot_keys"]
 
 
 def one_line(text: str) -> str:
@@ -38,3 +38,17 @@ def add_controller_options(s, default: str | None = "gpc") -> None:
     s.add_argument("--param", action="append", metavar="NAME=VALUE",
                    help="tuning by the paper's names (pid: kp tau_i tau_d n; gpc: ny nu na lam; "
                         "lqmpc: r nc na; all: constrained umax); repeatable; short for --set CONTROLLER.NAME=VALUE")
+
+
+def add_robot_option(s) -> None:
+    s.add_argument("--robot", metavar="FILE", default=None,
+                   help="a robot profile: a TOML file of the robot's run keys (plant.mjcf, motor.*, friction.*, "
+                        "odometer.*, ...; paths relative to the file); --set keys override it (README 'Your own robot')")
+
+
+def robot_keys(a) -> dict:
+    """The run keys of ``--robot FILE`` (empty without it)."""
+    if getattr(a, "robot", None) is None:
+        return {}
+    from wmr_sim.run.profile import load_profile
+    return load_profile(a.robot)

@@ -6,7 +6,7 @@ through the ``--levels`` given; the result is compared with what the robot's own
 """
 from __future__ import annotations
 
-from .common import print_json
+from .common import add_robot_option, print_json, robot_keys
 
 __all__ = ["add_parser", "cmd_identify", "ACCEPTED_PREFIXES", "ACCEPTED_KEYS", "check_keys", "parse_levels"]
 
@@ -51,7 +51,10 @@ def _levels_text(levels: list[float]) -> str:
 def cmd_identify(a) -> int:
     from wmr_sim.identify import identify
     from wmr_sim.run import RunDef, build_plant, split_pairs
-    keys = {"plant.kind": "mujoco", **({"plant.timestep": a.timestep} if a.timestep is not None else {})}
+    # A profile's keys that identify does not use (its electronics, design) belong to the robot: not refused.
+    profile = {k: v for k, v in robot_keys(a).items() if k.startswith(ACCEPTED_PREFIXES)}
+    keys = {"plant.kind": "mujoco", **profile,
+            **({"plant.timestep": a.timestep} if a.timestep is not None else {})}
     rd = RunDef.from_keys(keys, where="identify")
     if a.set:
         extra = split_pairs(a.set, "--set")
@@ -73,7 +76,8 @@ def cmd_identify(a) -> int:
         mjcf = Path(rd.get("plant.mjcf") or SCENE_XML)
         sha = hashlib.sha256(mjcf.read_bytes()).hexdigest() if mjcf.is_file() else None
         from wmr_sim.identify import saved_model
-        write_json(a.save, saved_model(r, dict(rd.config), sha))
+        from wmr_sim.run.simulate import robot_fingerprint
+        write_json(a.save, {**saved_model(r, dict(rd.config), sha), "robot_sha256": robot_fingerprint(rd)})
     if a.json:
         print_json(d)
         return 0
@@ -103,7 +107,8 @@ def cmd_identify(a) -> int:
               f"tau = {d['tau_paper']:g} s ({d['tau_error_pct']:+.2f} %)")
     for side, f in d["arx"].items():
         print(f"ARX fit of the CARIMA model ({side} wheel): K = {f['K']:.4f} rad/s/V, tau = {f['tau']:.4f} s")
-    print(f"wheel slip over the run (true wheel vs odometer): {r.slip_pct:.3f} %")
+    if getattr(getattr(plant, "params", None), "odometer", None) is None or plant.params.odometer.sensor != "motor":
+        print(f"wheel slip over the run (true wheel vs odometer): {r.slip_pct:.3f} %")
     if a.save:
         print(f"saved: {a.save} (use it with --set design.model={a.save})")
     return 0
@@ -125,6 +130,7 @@ def add_parser(sub) -> None:
     s.add_argument("--save", metavar="model.json", help="write K, tau, their intervals, the prediction, the steps, "
                                                         "the robot's run keys and the MJCF's hash: a design.model "
                                                         "for runs")
+    add_robot_option(s)
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="robot run keys (plant.*, model.*, motor.*, friction.*, odometer.*, seed; others are "
                         "refused): identify a variant (plant.kind=linear identifies G(s) itself: a check of the fit)")

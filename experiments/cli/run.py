@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import add_controller_options, print_json
+from .common import add_controller_options, add_robot_option, print_json, robot_keys
 
 __all__ = ["add_parser", "cmd_run", "rundef_from_args"]
 
@@ -19,6 +19,7 @@ def rundef_from_args(a):
     from wmr_sim.run import RunDef, split_pairs
 
     keys = {"controller": a.controller}
+    profile = robot_keys(a)
     for opt, key in OPTION_KEYS.items():
         v = getattr(a, opt)
         if v is not None:
@@ -35,12 +36,11 @@ def rundef_from_args(a):
         if key in text:
             raise ConfigError(f"--param {k}: also given as --set {key}; give it once")
         text[key] = v
-    typed = RunDef.from_keys(keys, where="run")      # options first: their own messages
+    typed = RunDef.from_keys({**profile, **keys}, where="run")      # options first: their own messages
     return RunDef.from_keys({**typed.config, **text}, where="run", text=True) if text else typed
 
 
 def cmd_run(a) -> int:
-    from controllers.models import K_PAPER, TAU_PAPER
     from wmr_sim.run import build_controllers, build_plant, controller_params, simulate, trace_metrics
 
     rd = rundef_from_args(a)
@@ -52,6 +52,12 @@ def cmd_run(a) -> int:
     ctrls = build_controllers(rd)
     tr = simulate(rd, plant=plant, controllers=ctrls, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")
     metrics = trace_metrics(tr, rd)
+    import sys
+
+    from wmr_sim.run.simulate import run_warnings
+    warnings = run_warnings(tr, rd, metrics)
+    for w in warnings[:1]:
+        print(f"wmr-sim: warning: {w}", file=sys.stderr)
     out = {
         "controller": rd.controller, "plant": rd.plant_kind, "params": controller_params(ctrls, rd),
         "run": dict(rd.config), "run_id": rd.run_id,
@@ -62,7 +68,9 @@ def cmd_run(a) -> int:
         "timing": {"controller_step_median_us": float(np.median(tr.step_us) / 2),
                    "controller_step_p99_us": float(np.percentile(tr.step_us, 99) / 2)},
         "fallbacks": int(tr.fallbacks.sum()),
-        "design": tr.meta.get("design", {"model": "paper", "K": K_PAPER, "tau": TAU_PAPER}),
+        "saturation_fraction": {side: metrics[f"saturation_fraction_{side}"] for side in ("left", "right")},
+        "warnings": warnings,
+        "design": tr.meta.get("design"),        # None: the law uses no design model (a PID given its gains)
     }
     if "deadline_overruns" in tr.meta:
         out["delay"] = {"loop.delay": rd.get("loop.delay"), "max_s": metrics["delay_max_s"],
@@ -96,6 +104,7 @@ def add_parser(sub) -> None:
     s = sub.add_parser("run", help="one closed-loop run with any tuning, controller or run key")
     s.add_argument("--plant", choices=["linear", "mujoco"], default=None, help="default mujoco")
     add_controller_options(s)
+    add_robot_option(s)
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any run key of docs/sweeps.md (plant.kind=linear, gpc.ny=20, model.mass_scale=1.2, "
                         "plant.mjcf=my_robot.xml, ...); repeatable")

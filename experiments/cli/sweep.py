@@ -10,7 +10,7 @@ __all__ = ["add_parser", "cmd_sweep"]
 
 def cmd_sweep(a) -> int:
     """``wmr-sim sweep``: run a spec; exit 0 when every run is stored, 130 on Ctrl-C, 1 if runs were lost."""
-    spec = load_spec(a.spec)
+    spec = load_spec(a.spec, robot=a.robot)
     if a.dry_run:
         runs = expand(spec)
         ctrls = sorted({r["config"]["controller"] for r in runs})
@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
     s = sub.add_parser("sweep", help="batch experiments from a TOML spec (grids, Monte-Carlo draws), "
                                      "local processes or dask, resumable")
     s.add_argument("spec", metavar="SPEC.toml", help="sweep specification (see docs/sweeps.md)")
+    s.add_argument("--robot", metavar="FILE", default=None,
+                   help="a robot profile (TOML of the robot's run keys) under the spec's [base]; or robot = "
+                        "\"FILE\" in [base]")
     s.add_argument("--executor", default="local", metavar="local|dask|dask://HOST:PORT",
                    help="local worker processes (default), a dask LocalCluster on 127.0.0.1, or a running "
                         "dask scheduler")

@@ -1,7 +1,7 @@
 """``wmr-sim table4``: the paper's Table 4 (1 rad step), beside the paper's numbers."""
 from __future__ import annotations
 
-from .common import print_json
+from .common import add_robot_option, print_json, robot_keys
 
 __all__ = ["add_parser", "cmd_table4"]
 
@@ -9,7 +9,10 @@ __all__ = ["add_parser", "cmd_table4"]
 def cmd_table4(a) -> int:
     from experiments.table4 import format_table4, table4
     names = tuple(n.strip() for n in a.controllers.split(",") if n.strip())
-    res = table4(a.plant, timestep=a.timestep, names=names)
+    from wmr_sim.run import split_pairs
+    plant = a.plant or ("mujoco" if a.robot else "linear")
+    res = table4(plant, timestep=a.timestep, names=names, keys=robot_keys(a),
+                 text_keys=split_pairs(a.set, "--set"))
     if a.json:
         print_json(res)
     else:
@@ -19,10 +22,14 @@ def cmd_table4(a) -> int:
 
 def add_parser(sub) -> None:
     s = sub.add_parser("table4", help="Table 4: the three controllers on a 1 rad step, beside the paper")
-    s.add_argument("--plant", choices=["linear", "mujoco"], default="linear")
+    s.add_argument("--plant", choices=["linear", "mujoco"], default=None,
+                   help="default linear; mujoco with --robot")
     s.add_argument("--controllers", default="pid,gpc,lqmpc",
                    help="comma-separated, PID first (the reference); add lqmpc-mimo for the coupled law or "
                         "an outside controller as module:Class")
     s.add_argument("--timestep", type=float, default=None, help="physics timestep [s]")
+    add_robot_option(s)
+    s.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any run key of docs/sweeps.md but the controller, set on every run; repeatable")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(func=cmd_table4)

@@ -73,11 +73,39 @@ def check_size(cfg: dict, where: str, samples: int | None = None) -> None:
                           f"physics steps (about 3 min of CPU), got {dur:g} s / {dt:g} s = {steps:.3g}")
 
 
+_MJCF_OK: dict = {}
+
+
+def check_mjcf(path, where: str) -> None:
+    """The robot MJCF of ``plant.mjcf``: a file that MuJoCo compiles, with the named elements the code uses
+    (robot_mjcf/README.md) and a floor (a geom of the world body); ConfigError/ModelError naming it otherwise.
+    Checked once per file version."""
+    from pathlib import Path
+    p = Path(path)
+    try:
+        key = (str(p.resolve()), p.stat().st_mtime_ns)
+    except OSError:
+        raise ConfigError(f"{where}: plant.mjcf: file not found: {path} (expected a robot scene MJCF: the robot "
+                          f"and a floor)") from None
+    if key in _MJCF_OK:
+        return
+    from ..model import check_names, compile_spec, load_spec
+    m = compile_spec(load_spec(p), str(p))
+    check_names(m, str(p))
+    world_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
+    if not world_geoms:
+        raise ConfigError(f"{where}: plant.mjcf {path}: no floor (no geom on the world body); expected a scene "
+                          f"file with the robot and a floor, as robot_mjcf/scene.xml includes robot_mjcf/wmr.xml")
+    _MJCF_OK[key] = True
+
+
 def check_run(cfg: dict, where: str, lengths: dict | None = None) -> None:
     """Every check of one run's keys beyond each key's own: plant/key combinations, its set point (built once
     per set point in ``lengths``, which maps the keys the set point reads to its number of samples) and its
     size. The one check of :meth:`RunDef.from_keys` and of each run a sweep or check spec expands to."""
     check_combination(cfg, where)
+    if cfg.get("plant.mjcf") is not None and cfg.get("plant.kind", "mujoco") == "mujoco":
+        check_mjcf(cfg["plant.mjcf"], where)
     path = cfg.get("setpoint.kind") == "path"
     if not path:
         check_size(cfg, where)                  # before a long reference is built

@@ -83,6 +83,7 @@ class Param:
                 "path_or_none": "a file path (string) or \"none\"",
                 "str": "a string",
                 "delay": f"a delay [s] in [0, {TS:g}) or one of {list(self.choices)}",
+                "nominal": "a table of drawn robot keys and their nominal values (none: the default)",
                 "any": "a number, true/false or a string"}[self.kind]
 
 
@@ -102,24 +103,44 @@ MODEL_PARAMS = {
 }
 
 
-@lru_cache(maxsize=1)
-def model_nominals() -> dict:
-    """Nominal values of :data:`MODEL_PARAMS`, read from the MJCF (the one home of geometry and inertia)."""
+def model_nominals(mjcf: str | None = None) -> dict:
+    """Nominal values of :data:`MODEL_PARAMS` for the robot MJCF ``mjcf`` (None: the shipped one), read from
+    the file (the one home of geometry and inertia); nan where the model has no such element."""
+    from pathlib import Path
+    p = Path(mjcf) if mjcf is not None else None
+    try:
+        stamp = p.stat().st_mtime_ns if p is not None else None
+    except OSError:
+        stamp = None
+    return dict(_model_nominals(None if p is None else str(p.resolve()), stamp))
+
+
+@lru_cache(maxsize=16)
+def _model_nominals(mjcf: str | None, stamp) -> dict:
     from ..model import load_spec as _load
-    s = _load()
-    m_n = TYRE_NOMINAL_LOAD_N / GRAVITY
+    from ..tyre import solref_to_physical, tyre_load_mass
+    s = _load(mjcf)
+    nan = float("nan")
     tyre = s.geom("left_tyre")
+    k, c = solref_to_physical(tyre.solref, tyre_load_mass(mjcf))
+
+    def odo_x():
+        try:
+            return float(s.body("left_odometer").pos[0])
+        except Exception:               # a robot without odometer wheels (motor encoders)
+            return nan
+
     return {
         "mass_scale": 1.0,
         "frame_mass": float(s.body("frame").mass),
         "motor_mass": float(s.body("left_motor").mass),
         "wheel_mass": float(s.body("left_wheel").mass),
         "tyre_friction": float(tyre.friction[0]),
-        "tyre_stiffness": float(-tyre.solref[0] * m_n) if tyre.solref[0] < 0 else float("nan"),
-        "tyre_damping": float(-tyre.solref[1] * m_n) if tyre.solref[1] < 0 else float("nan"),
+        "tyre_stiffness": k,
+        "tyre_damping": c,
         "caster_friction": float(s.geom("caster_ball").friction[0]),
         "armature": float(s.joint("left_wheel").armature),
-        "odometer_x": float(s.body("left_odometer").pos[0]),
+        "odometer_x": odo_x() if s.body("left_odometer") is not None else nan,
     }
 
 
@@ -233,9 +254,9 @@ def parameters() -> dict[str, Param]:
               lo=0.0001, hi=100.0, why="0.09 s is the paper's"))
     add(Param("plant.quantise", "bool", False, "", "linear plant: quantise to odometer counts", group="plant"))
     add(Param("loop.friction_ff", "real", None, "V",
-              "friction feedforward of the controller (default: the nominal 0.66 V on MuJoCo, 0 on linear; "
-              "it does not follow friction.compensation_v, which is the plant's true friction)", group="loop",
-              lo=0.0, hi=12.0, why='the 12 V supply'))
+              "friction feedforward of the controller (default on MuJoCo: the robot's friction.compensation_v "
+              "in its nominal form, before a spec's random draws: the paper's 0.66 V on its robot; 0 on linear)",
+              group="loop", lo=0.0, hi=1000.0, why='the largest supply motor.u_max allows'))
     add(Param("loop.delay", "delay", 0.0, "s", "computation delay: the voltage computed at t_k reaches the "
               "motor at t_k + delay; 'pic32': the paper's iteration times (PID 1 ms, GPC 6.7 ms, LQ-MPC 4 ms, assumed for the coupled law); "
               "'measured': each sample's compute time x loop.cpu_scale", choices=DELAY_NAMES, group="loop"))
@@ -253,9 +274,14 @@ def parameters() -> dict[str, Param]:
     add(Param("battery.r_internal", "real", 0.0, "ohm", "battery internal resistance: the bus voltage sags by "
               "r_internal x (|i_left| + |i_right|)", group="power",
               lo=0.0, hi=10.0, why='ohm'))
-    add(Param("design.model", "str", "paper", "", "the controllers' design model: 'paper' (Eq. 5), "
-              "'identified' (identify this run's robot first) or a file of `wmr-sim identify --save`",
-              group="design"))
+    add(Param("design.model", "str", "auto", "", "the controllers' design model: 'auto' (Eq. 5 on the paper's "
+              "robot, else the model identified on the run's robot in its nominal form, before a spec's random "
+              "draws), 'paper' (Eq. 5), 'identified' (identify this run's robot itself first) or a file of "
+              "`wmr-sim identify --save`", group="design"))
+    add(Param("design.any_robot", "bool", False, "", "use a saved design.model on another robot than the one "
+              "it was identified on (refused otherwise)", group="design"))
+    add(Param("nominal", "nominal", None, "", "the drawn robot keys' nominal values (set by a spec's [random] "
+              "table: what the laws are designed for and the friction feedforward compensates)", group="seed"))
     add(Param("seed", "int", 0, "", "seed of the run's odometer noise", group="seed",
               lo=0, hi=2 ** 63 - 1, why='numpy seeds are non-negative'))
     add(Param("sample", "int", 0, "", "index of the random draw (set by a spec's [random] table)", group="seed",
@@ -356,6 +382,17 @@ def _check_type(p: Param, v, where: str):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v < TS:
             raise bad
         return float(v)
+    if p.kind == "nominal":
+        if not isinstance(v, dict):
+            raise bad
+        out = {}
+        for k, x in v.items():
+            if not isinstance(k, str) or k.split(".", 1)[0] not in ("plant", "model", "motor", "friction",
+                                                                        "odometer"):
+                raise ConfigError(f"{where}: expected robot keys (plant.*, model.*, motor.*, friction.*, "
+                                  f"odometer.*), got {k!r}")
+            out[k] = None if x is None else check_value(lookup(k, f"{where}.{k}"), x, f"{where}.{k}")
+        return out
     if p.kind == "any":
         if isinstance(v, float) and not math.isfinite(v):
             raise bad

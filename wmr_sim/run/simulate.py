@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
+from controllers.models import K_PAPER, TAU_PAPER
+
 from ..errors import ConfigError, InputError, WmrSimError
-from .keys import GRAVITY, TYRE_NOMINAL_LOAD_N
 
 __all__ = ["simulate", "trace_metrics", "build_plant", "build_controllers", "reference", "make_edit",
            "robot_params", "friction_ff", "WHEEL_METRICS", "RUN_METRICS", "METRIC_NAMES", "SIDES", "STEP_METRICS",
@@ -25,7 +26,7 @@ SIDES = ("left", "right")
 #: Per-wheel metrics (``<name>_left``, ``<name>_right``); a check may name them without the suffix.
 WHEEL_METRICS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_input_v", "input_energy_v2s",
                  "final_error_rad", "rms_error_rad", "electrical_energy_j", "slip_rad",
-                 "final_error_counts", "peak_terminal_voltage_v", "peak_slip_rad")
+                 "final_error_counts", "peak_terminal_voltage_v", "peak_slip_rad", "saturation_fraction")
 #: Per-run metrics.
 RUN_METRICS = ("fallbacks", "final_x_m", "final_y_m", "final_yaw_rad", "delay_max_s", "deadline_overruns",
                "odometry_drift_m", "odometry_heading_drift_deg", "cross_track_rms_m", "cross_track_max_m",
@@ -52,16 +53,21 @@ def _set_friction(geom, mu: float) -> None:
     geom.friction = f
 
 
-def make_edit(model: dict):
-    """``edit(spec)`` applying the ``model.*`` values of a run to a :class:`mujoco.MjSpec`.
+def make_edit(model: dict, mjcf: str | None = None):
+    """``edit(spec)`` applying the ``model.*`` values of a run to a :class:`mujoco.MjSpec` of the robot MJCF
+    ``mjcf`` (None: the shipped one).
 
     Absolute masses first, then ``mass_scale`` on every body. Tyre stiffness and
-    damping go to the direct-format solref per unit of the nominal load's mass
-    (10 N / g), as in ``robot_mjcf/wmr.xml``.
+    damping [N/m, N s/m] go to the tyre's solref per unit of the mass the robot's own
+    tyre carries at rest, in the format the MJCF's solref has (:mod:`wmr_sim.tyre`).
     """
     if not model:
         return None
     model = dict(model)
+    m_n = None
+    if "tyre_stiffness" in model or "tyre_damping" in model:
+        from ..tyre import tyre_load_mass
+        m_n = tyre_load_mass(mjcf)              # the unedited robot's settled load, once per MJCF
 
     def edit(spec):
         for key, bodies in (("frame_mass", ("frame",)), ("motor_mass", ("left_motor", "right_motor")),
@@ -77,21 +83,20 @@ def make_edit(model: dict):
         for g in ("left_tyre", "right_tyre"):
             if "tyre_friction" in model:
                 _set_friction(spec.geom(g), model["tyre_friction"])
-            if "tyre_stiffness" in model or "tyre_damping" in model:
+            if m_n is not None:
+                from ..tyre import physical_to_solref
                 geom = spec.geom(g)
-                sr = np.array(geom.solref, dtype=float)
-                m_n = TYRE_NOMINAL_LOAD_N / GRAVITY
-                if "tyre_stiffness" in model:
-                    sr[0] = -model["tyre_stiffness"] / m_n
-                if "tyre_damping" in model:
-                    sr[1] = -model["tyre_damping"] / m_n
-                geom.solref = sr
+                geom.solref = physical_to_solref(geom.solref, m_n, model.get("tyre_stiffness"),
+                                                 model.get("tyre_damping"))
         if "caster_friction" in model:
             _set_friction(spec.geom("caster_ball"), model["caster_friction"])
         if "armature" in model:
             for j in ("left_wheel", "right_wheel"):
                 spec.joint(j).armature = model["armature"]
         if "odometer_x" in model:
+            if spec.body("left_odometer") is None:
+                raise ConfigError("model.odometer_x: this robot has no odometer wheels (its encoders are on the "
+                                  "motor shafts: odometer.sensor = 'motor')")
             for b in ("left_odometer", "right_odometer"):
                 pos = np.array(spec.body(b).pos, dtype=float)
                 pos[0] = model["odometer_x"]
@@ -113,6 +118,88 @@ def robot_params(rd):
     return DEFAULT.with_(**groups) if groups else DEFAULT
 
 
+#: Run-key groups that describe the robot (with ``plant.mjcf``): what its design and nominal form depend on.
+ROBOT_GROUPS = ("model", "motor", "friction", "odometer")
+
+
+def nominal(rd):
+    """The run's robot in its nominal form: the run with every drawn robot key (the ``nominal`` key a spec's
+    ``[random]`` table records) back at its nominal value; ``rd`` itself when nothing was drawn."""
+    nom = rd.config.get("nominal")
+    if not nom:
+        return rd
+    from .definition import RunDef
+    cfg = {k: v for k, v in rd.config.items() if k not in ("nominal", "sample")}
+    for k, v in nom.items():
+        if v is None:
+            cfg.pop(k, None)
+        else:
+            cfg[k] = v
+    return RunDef.from_keys(cfg, checked=True)
+
+
+def robot_keys(rd) -> dict:
+    """The keys of the run that make its robot: ``plant.mjcf`` and the robot groups (:data:`ROBOT_GROUPS`)."""
+    return {k: v for k, v in rd.config.items()
+            if k == "plant.mjcf" or k.split(".", 1)[0] in ROBOT_GROUPS}
+
+
+#: The robot keys that set what a design depends on: the gain K and time constant tau of Eq. 5 (motor
+#: constants, masses, inertia, tyre compliance), the supply and the friction the loop compensates. The others
+#: (encoders and their noise, stiction, inductance, tyre and caster friction) change the robot's behaviour
+#: around the same linear model, so the paper's robot with them is still designed from Eq. 5.
+DESIGN_KEYS = ("motor.R", "motor.Km", "motor.Kb", "motor.B", "motor.u_max", "friction.compensation_v",
+               "model.mass_scale", "model.frame_mass", "model.motor_mass", "model.wheel_mass", "model.armature",
+               "model.tyre_stiffness", "model.tyre_damping")
+
+
+def is_paper_robot(rd) -> bool:
+    """Whether the run's nominal robot is the paper's for its design: the shipped MJCF and every key of
+    :data:`DESIGN_KEYS` at its default (:data:`wmr_sim.params.DEFAULT`, the shipped MJCF's values)."""
+    if rd.plant_kind != "mujoco":
+        return False
+    from ..model import SCENE_XML
+    from .keys import model_nominals, parameters
+    P = parameters()
+    base = model_nominals()
+    for k, v in robot_keys(nominal(rd)).items():
+        if k != "plant.mjcf" and k not in DESIGN_KEYS:
+            continue
+        if k == "plant.mjcf":
+            if Path(v).resolve() != Path(SCENE_XML).resolve():
+                return False
+            continue
+        default = base[k.split(".", 1)[1]] if k.startswith("model.") else P[k].default
+        if k == "model.mass_scale":
+            default = 1.0
+        if v != default:
+            return False
+    return True
+
+
+def robot_fingerprint(rd) -> str:
+    """SHA-256 of the run's nominal robot: its MJCF as MuJoCo reads it (includes resolved) and its robot keys."""
+    import hashlib
+
+    from ..model import load_spec
+    from .definition import canonical_json
+    nom = nominal(rd)
+    mjcf = nom.get("plant.mjcf")
+    xml = _spec_xml(None if mjcf is None else str(Path(mjcf).resolve()))
+    keys = {k: v for k, v in robot_keys(nom).items() if k != "plant.mjcf"}
+    return hashlib.sha256((xml + canonical_json(keys)).encode()).hexdigest()
+
+
+_XML: dict = {}
+
+
+def _spec_xml(mjcf):
+    from ..model import load_spec
+    if mjcf not in _XML:
+        _XML[mjcf] = load_spec(mjcf).to_xml()
+    return _XML[mjcf]
+
+
 def is_noisy(rd) -> bool:
     """Whether the run's plant draws odometer noise (then it is built anew for each run, seeded)."""
     return rd.plant_kind == "mujoco" and robot_params(rd).odometer.noise_std_counts > 0
@@ -132,7 +219,7 @@ def build_plant(rd):
         seed = int(rd.get("seed"))
         rng = np.random.default_rng([seed, int(rd.config["sample"])] if "sample" in rd.config else seed)
     return MujocoPlant(params, timestep=rd.get("plant.timestep"), actuation=rd.get("plant.actuation"),
-                       path=rd.get("plant.mjcf"), edit=make_edit(rd.model_edits), rng=rng,
+                       path=rd.get("plant.mjcf"), edit=make_edit(rd.model_edits, rd.get("plant.mjcf")), rng=rng,
                        settle=rd.get("plant.settle"))
 
 
@@ -148,10 +235,26 @@ def loop_delay(rd):
     return d
 
 
+#: The PID's gains that :func:`controllers.pid.pid_design` derives from a design model.
+PID_DESIGNED = ("kp", "tau_i", "tau_d", "n")
+
+
 def tuning(rd) -> dict:
-    """The tuning the controllers are built with: the run's keys, and for ``delay_comp = true`` the
-    run's own delay (the law is designed for the delay the loop applies)."""
+    """The tuning the controllers are built with: the run's keys; ``umax`` the robot's supply (its nominal
+    ``motor.u_max``) for a law that takes one; for the PID on a design model other than Eq. 5, the gains the
+    paper's criterion gives on it (:func:`controllers.pid.pid_design`) where the run sets none; and for
+    ``delay_comp = true`` the run's own delay (the law is designed for the delay the loop applies)."""
+    import controllers
     t = dict(rd.tuning)
+    if rd.plant_kind == "mujoco" and "umax" not in t and "umax" in controllers.defaults(rd.controller_ref):
+        u = robot_params(nominal(rd)).motor.u_max
+        if u != controllers.defaults(rd.controller_ref)["umax"]:
+            t["umax"] = u
+    if rd.controller_ref == "pid" and not all(k in t for k in PID_DESIGNED):
+        dm = design_model(rd)
+        if dm is not None:
+            from controllers.pid import pid_design
+            t = {**pid_design(dm[1]["K"], dm[1]["tau"]), **t}
     if t.get("delay_comp") and "delay" not in t:
         d = loop_delay(rd)
         if d == "measured":
@@ -179,12 +282,41 @@ def power_stage(rd):
 
 def design_model(rd):
     """The controllers' design model (``design.model``) and what it is (``{"model", "K", "tau"}``);
-    None for the paper's Eq. 5 (each law's own default)."""
+    None for the paper's Eq. 5 (each law's own default).
+
+    ``auto`` (the default): Eq. 5 on the paper's robot (:func:`is_paper_robot`), else the model identified
+    on the run's robot in its nominal form (:func:`nominal`: before a spec's random draws, so a population
+    meets one design), once per robot and process. ``identified``: identified on this run's robot itself.
+    A saved file: refused on another robot than the one it was identified on, unless ``design.any_robot``."""
     kind = rd.get("design.model")
     if kind == "paper":
         return None
     from ..identify import design_model_for
+    if kind == "auto":
+        if rd.plant_kind != "mujoco" or is_paper_robot(rd):
+            return None
+        model, what = design_model_for(nominal(rd), "identified")
+        return model, {**what, "model": "auto (identified on the nominal robot)"}
+    if kind != "identified" and not rd.get("design.any_robot"):
+        _check_saved_robot(rd, kind)
     return design_model_for(rd, kind)
+
+
+def _check_saved_robot(rd, path) -> None:
+    """A saved model is used on the robot it was identified on (its recorded fingerprint), or refused."""
+    import json
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return                                  # design_model_for names what is wrong with the file
+    if not isinstance(doc, dict) or rd.plant_kind != "mujoco":
+        return
+    saved = doc.get("robot_sha256")
+    if saved != robot_fingerprint(rd):
+        what = "records no robot" if saved is None else "was identified on another robot"
+        raise ConfigError(f"design.model {path}: {what} (its MJCF or robot keys differ from this run's); "
+                          f"identify this robot (`wmr-sim identify --save`), or set design.any_robot = true to "
+                          f"use it anyway")
 
 
 _PLANS: dict = {}
@@ -243,6 +375,11 @@ def reference(rd) -> np.ndarray:
     return np.column_stack([r, rd.get("setpoint.right_scale") * r])
 
 
+def odometry_track(plant) -> float:
+    """The lateral distance between the wheels the encoder counts come from [m] (odometer or drive wheels)."""
+    return float(plant.odometry_track)
+
+
 def pose_feedback(rd, plan, plant):
     """The outer pose loop of a path run (``pose.feedback``), or None for the plan's open loop."""
     mode = rd.get("pose.feedback")
@@ -250,28 +387,28 @@ def pose_feedback(rd, plan, plant):
         return None
     from ..pose import PoseFeedback
     ix = plant.index
-    return PoseFeedback(plan, mode, ix.wheel_radius, ix.track_width, ix.odometer_track * rd.get("odometry.track_scale"),
+    return PoseFeedback(plan, mode, ix.wheel_radius, ix.track_width, odometry_track(plant) * rd.get("odometry.track_scale"),
                         rd.get("odometry.distance_scale"),
                         {"k_x": rd.get("pose.k_x"), "k_y": rd.get("pose.k_y"), "k_psi": rd.get("pose.k_psi")})
 
 
-def odometry_estimate(rd, tr, index) -> np.ndarray:
-    """(N, 3) the pose estimated from the odometer counts (:mod:`wmr_sim.odometry`), relative to the start."""
+def odometry_estimate(rd, tr, plant) -> np.ndarray:
+    """(N, 3) the pose estimated from the encoder counts (:mod:`wmr_sim.odometry`), relative to the start."""
     from ..odometry import dead_reckoning
-    s = index.wheel_radius * rd.get("odometry.distance_scale") * (tr.y - tr.y[0])
-    return dead_reckoning(s[:, 0], s[:, 1], index.odometer_track * rd.get("odometry.track_scale"))
+    s = plant.index.wheel_radius * rd.get("odometry.distance_scale") * (tr.y - tr.y[0])
+    return dead_reckoning(s[:, 0], s[:, 1], odometry_track(plant) * rd.get("odometry.track_scale"))
 
 
 def friction_ff(rd, plant) -> float:
-    """The controller's friction feedforward [V]: ``loop.friction_ff``, else the nominal 0.66 V on MuJoCo.
+    """The controller's friction feedforward [V]: ``loop.friction_ff``, else, on MuJoCo, the robot's
+    ``friction.compensation_v`` in its nominal form (the paper's 0.66 V on its robot, section 3.2).
 
-    The default does not follow ``friction.compensation_v`` (the plant's true
-    friction): the controller compensates what the paper measured.
+    A spec's random draws of the friction perturb the robot, not what its controller
+    compensates: the default follows the nominal robot (:func:`nominal`).
     """
     ff = rd.config.get("loop.friction_ff")
     if ff is None:
-        from ..params import DEFAULT
-        ff = DEFAULT.friction.compensation_v if plant.name == "mujoco" else 0.0
+        ff = robot_params(nominal(rd)).friction.compensation_v if plant.name == "mujoco" else 0.0
     return ff
 
 
@@ -320,13 +457,24 @@ def simulate(rd, *, plant=None, controllers=None, reference=None, record_bodies:
         raise ControllerError(f"controller {rd.controller!r}: {type(exc).__name__} during the run: "
                               f"{' '.join(str(exc).split())}") from None
     tr.meta["count_rad"] = float(plant.count_rad)
+    tr.meta["u_max"] = float(plant.u_max)
     tr.plan = plan
     if plant.name == "mujoco":
-        tr.pose_est = hook.estimate if hook is not None else odometry_estimate(rd, tr, plant.index)
-    dm = design_model(rd)
-    if dm is not None:
-        tr.meta["design"] = dm[1]
+        tr.pose_est = hook.estimate if hook is not None else odometry_estimate(rd, tr, plant)
+        tr.meta["wheel_radius"] = float(plant.index.wheel_radius)
+        tr.meta["track_width"] = float(plant.index.track_width)
+    if uses_design(rd):
+        dm = design_model(rd)
+        tr.meta["design"] = ({"model": "paper", "K": K_PAPER, "tau": TAU_PAPER} if dm is None else dm[1])
     return tr
+
+
+def uses_design(rd) -> bool:
+    """Whether the run's law is built from a design model: every built-in law but a PID whose four gains the
+    run gives (an outside law is handed the model and may use it)."""
+    if rd.controller_ref == "pid":
+        return not all(k in rd.tuning for k in PID_DESIGNED)
+    return True
 
 
 def _first(c):
@@ -350,15 +498,24 @@ def trace_metrics(tr, rd) -> dict:
 
     Per wheel: the step-response metrics of :func:`wmr_sim.metrics.step_metrics`
     (from ``setpoint.t0``; nan where a set point has no step), RMS tracking
-    error, electrical energy (integral U i dt, nan on the linear plant), slip
-    (true wheel angle - odometer estimate) at the end and its peak, final error
+    error, electrical energy (integral U i dt, nan on the linear plant), slip (the
+    drive wheel's angle beyond the rolling of its centre over the floor, from the
+    frame's pose: :func:`wmr_sim.metrics.wheel_slip`, the same with every encoder;
+    nan on the linear plant) at the end and its peak, the fraction of the run after
+    ``t0`` at which the law sits at its bound (``saturation_fraction``), final error
     in odometer counts (nan when the output is not quantised), peak terminal
     voltage. Per run: QP fallbacks and the final pose.
     """
     from ..metrics import step_metrics
     t0 = rd.t0
     cr = tr.meta.get("count_rad", 0.0)
+    u_lim = tr.meta.get("u_max", 12.0)
     out = {}
+    if "track_width" in tr.meta:    # MuJoCo: each drive wheel's turn beyond its rolling on the floor
+        from ..metrics import wheel_slip
+        slip = wheel_slip(tr.theta, tr.pose, tr.meta["wheel_radius"], tr.meta["track_width"])
+    else:
+        slip = np.full_like(tr.theta, math.nan)
     for j, side in enumerate(SIDES):
         try:
             m = step_metrics(tr.t, tr.ref[:, j], tr.y[:, j], tr.u[:, j], t0)
@@ -369,16 +526,52 @@ def trace_metrics(tr, rd) -> dict:
         e = tr.ref[:, j] - tr.y[:, j]
         out[f"rms_error_rad_{side}"] = float(np.sqrt(np.mean(e * e)))
         out[f"electrical_energy_j_{side}"] = float(tr.energy[-1, j])
-        out[f"slip_rad_{side}"] = float(tr.theta[-1, j] - tr.y[-1, j])
+        out[f"slip_rad_{side}"] = float(slip[-1, j])
         out[f"final_error_counts_{side}"] = (float(abs(tr.ref[-1, j] - tr.y[-1, j]) / cr) if cr
                                              else math.nan)
         out[f"peak_terminal_voltage_v_{side}"] = float(np.max(np.abs(tr.voltage[:, j])))
-        out[f"peak_slip_rad_{side}"] = float(np.max(np.abs(tr.theta[:, j] - tr.y[:, j])))
+        out[f"peak_slip_rad_{side}"] = float(np.max(np.abs(slip[:, j])))
+        out[f"saturation_fraction_{side}"] = saturation_fraction(tr, j, t0, u_lim)
     out["fallbacks"] = int(np.sum(tr.fallbacks))
     out["final_x_m"], out["final_y_m"], out["final_yaw_rad"] = (float(v) for v in tr.pose[-1])
     out["delay_max_s"] = float(np.max(tr.delay_s)) if tr.delay_s is not None else 0.0
     out["deadline_overruns"] = int(tr.meta.get("deadline_overruns", 0))
     out.update(pose_metrics(tr))
+    return out
+
+
+#: A law "sits at its bound" when its output is within this of the supply [V].
+SATURATION_TOL_V = 1e-6
+#: Warn when a law sits at its bound for more than this fraction of the run after the set-point change, or
+#: ends further than this fraction of the largest set point from it.
+SATURATION_WARN = 0.5
+FINAL_ERROR_WARN = 0.1
+
+
+def saturation_fraction(tr, j: int, t0: float, u_lim: float) -> float:
+    """The fraction of the samples from ``t0`` on at which wheel ``j``'s law outputs the bound +-``u_lim``."""
+    u = np.abs(tr.u[tr.t >= t0 - 1e-9, j])
+    return float(np.mean(u >= u_lim - SATURATION_TOL_V)) if len(u) else math.nan
+
+
+def run_warnings(tr, rd, metrics: dict) -> list[str]:
+    """One line per wheel whose law sat at its bound for most of the run after the set-point change
+    (:data:`SATURATION_WARN`) or ended far from its set point (:data:`FINAL_ERROR_WARN` of the largest):
+    the signs of a law designed for another robot, which a run's metrics alone would not show."""
+    out = []
+    design = tr.meta.get("design")
+    dtext = f"; design model {design['model']} (K = {design['K']:.4g} rad/s/V, tau = {design['tau']:.4g} s)" \
+        if design else ""
+    for j, side in enumerate(SIDES):
+        sat = metrics.get(f"saturation_fraction_{side}", math.nan)
+        span = float(np.max(np.abs(tr.ref[:, j]))) if len(tr.ref) else 0.0
+        err = float(abs(tr.ref[-1, j] - tr.y[-1, j]))
+        if sat > SATURATION_WARN:
+            out.append(f"{rd.controller} sat at its +-{tr.meta.get('u_max', 12.0):g} V bound for {100 * sat:.0f} % "
+                       f"of the run after the set-point change on the {side} wheel{dtext}")
+        elif span > 0 and err > FINAL_ERROR_WARN * span:
+            out.append(f"{rd.controller} ended {err:.3g} rad from the {side} wheel's set point "
+                       f"({100 * err / span:.0f} % of it){dtext}")
     return out
 
 

@@ -294,6 +294,7 @@ def row_schema(spec: Spec):
               pa.field("warnings", pa.string()), pa.field("controller", pa.string())]
     if spec.samples:
         fields.append(pa.field("sample", pa.int64()))
+        fields.append(pa.field("nominal", pa.string()))     # JSON: the drawn robot keys' nominal values
     for path in spec.params_used():
         if path != "controller":
             kind = lookup(path, spec.source, spec.aliases).kind

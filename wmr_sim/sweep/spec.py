@@ -91,7 +91,28 @@ class Dist:
         return v
 
 
-def _parse_dist(path: str, p: Param, d, where: str) -> Dist:
+def _path_keys():
+    from ..run.profile import PATH_KEYS
+    return PATH_KEYS
+
+
+#: Run-key groups of the robot: a draw of one of them is a perturbed robot, whose nominal form (the base's
+#: values, the MJCF's, the profile's) is recorded in the run's ``nominal`` key for its design.
+ROBOT_GROUPS = ("plant", "model", "motor", "friction", "odometer")
+
+
+def _nominal(path: str, p: Param, base: dict):
+    """The nominal value of a drawn key for the robot in use: its ``[base]`` value (a profile's too), the
+    robot MJCF's for ``model.*``, else the key's default."""
+    if path in base:
+        v = base[path]
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    if path.startswith("model."):
+        return model_nominals(base.get("plant.mjcf"))[path.split(".", 1)[1]]
+    return p.nominal
+
+
+def _parse_dist(path: str, p: Param, d, where: str, nominal: float | None = None) -> Dist:
     if not isinstance(d, dict):
         raise ConfigError(f"{where}: expected a distribution table such as {{ uniform = [lo, hi] }} "
                           f"(kinds {list(DIST_KINDS)}), got {d!r} ({_tname(d)})")
@@ -136,10 +157,10 @@ def _parse_dist(path: str, p: Param, d, where: str) -> Dist:
         ok = (a < b) if kind == "uniform" else (b > 0) if kind == "normal" else (0 < a < b)
     if not ok:
         raise ConfigError(f"{where}.{kind}: expected {names}, got {args!r}")
-    if rel and (p.nominal is None or not math.isfinite(p.nominal)):
-        raise ConfigError(f"{where}: 'relative = true' needs a nominal value, and {path} has none; "
-                          f"give absolute values")
-    return Dist(path, kind, (float(args[0]), float(args[1])), rel, p.nominal if rel else None)
+    if rel and (nominal is None or not math.isfinite(nominal)):
+        raise ConfigError(f"{where}: 'relative = true' needs a nominal value, and {path} has none on this robot; "
+                          f"give absolute values (or the nominal in [base])")
+    return Dist(path, kind, (float(args[0]), float(args[1])), rel, nominal if rel else None)
 
 
 # -- the spec ---------------------------------------------------------------------------------------
@@ -221,10 +242,12 @@ def read_toml(path: str | Path, what: str = "sweep spec") -> tuple[dict, str]:
     return doc, text
 
 
-def load_spec(path: str | Path) -> Spec:
-    """Read and validate a TOML spec file (raises :class:`ConfigError`)."""
+def load_spec(path: str | Path, robot: str | Path | None = None) -> Spec:
+    """Read and validate a TOML spec file (raises :class:`ConfigError`); paths in it resolve from its folder,
+    ``robot`` is a robot profile under its ``[base]`` (``--robot``)."""
     doc, text = read_toml(path)
-    return parse_spec(doc, source=str(path), text=text, default_name=Path(path).stem)
+    return parse_spec(doc, source=str(path), text=text, default_name=Path(path).stem, folder=Path(path).parent,
+                      robot=robot)
 
 
 def parse_aliases(table, source: str) -> dict:
@@ -241,11 +264,17 @@ def check_controller(v, aliases: dict, where: str) -> str:
     return RunDef._check_controller(v, aliases, where)
 
 
-def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = None) -> tuple[dict, dict, dict, int]:
+def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = None, folder=None,
+                   robot=None) -> tuple[dict, dict, dict, int]:
     """The ``base``, ``grid``, ``random`` tables and ``samples`` of a spec-like document, checked.
 
-    ``labels`` names the tables in messages (default ``[base] ``, ``[grid] ``, ``[random] ``).
+    ``labels`` names the tables in messages (default ``[base] ``, ``[grid] ``, ``[random] ``). Paths resolve
+    from ``folder`` (the spec's); ``robot = "FILE"`` in ``[base]`` (or the ``robot`` argument, ``--robot``) is a
+    robot profile (:mod:`wmr_sim.run.profile`) under the base's own keys. A key both in ``[base]`` and in
+    ``[random]`` is drawn, with the base value as its nominal (what ``relative = true`` multiplies and what
+    the laws are designed for).
     """
+    from ..run.profile import merge_profile, resolve_paths
     lab = {"base": "[base] ", "grid": "[grid] ", "random": "[random] ", **(labels or {})}
     base, grid, random = {}, {}, {}
 
@@ -257,7 +286,9 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = 
     def value(p, path, v, where):
         return check_controller(v, aliases, where) if path == "controller" else check_value(p, v, where)
 
-    for path, v in flatten(doc.get("base", {})).items():
+    raw_base = merge_profile(robot, resolve_paths(flatten(doc.get("base", {})), folder), folder,
+                             f"{source}: {lab['base'].strip() or 'check'}")
+    for path, v in raw_base.items():
         where = f"{source}: {lab['base']}{path}"
         base[path] = value(param(path, where), path, v, where)
 
@@ -266,6 +297,7 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = 
         p = param(path, where)
         if not isinstance(v, list):
             raise ConfigError(f"{where}: expected a list of values, got {v!r} ({_tname(v)})")
+        v = [resolve_paths({path: x}, folder)[path] if path in _path_keys() else x for x in v]
         if not v:
             raise ConfigError(f"{where}: expected a non-empty list of values"
                               f"{'' if p is None else f' ({p.expected()} each)'}, got []")
@@ -287,10 +319,9 @@ def parse_doc_runs(doc: dict, source: str, aliases: dict, labels: dict | None = 
         if path == "controller":
             raise ConfigError(f"{where}: the controller cannot be drawn at random; list them in [grid] controller")
         p = param(path, where)
-        if path in base or path in grid:
-            raise ConfigError(f"{where}: also set in [{'base' if path in base else 'grid'}]; "
-                              f"give it in one table only")
-        random[path] = _parse_dist(path, p, v, where)
+        if path in grid:
+            raise ConfigError(f"{where}: also set in [grid]; give it in one table only")
+        random[path] = _parse_dist(path, p, v, where, _nominal(path, p, base))
     if samples is None:
         if random:
             raise ConfigError(f"{source}: {lab['random']}samples: expected the number of draws (an integer >= 1); "
@@ -324,8 +355,10 @@ def check_tables(doc, source: str, tables: dict) -> None:
             raise ConfigError(f"{source}: [{sec}] must be a table, got {doc[sec]!r} ({_tname(doc[sec])})")
 
 
-def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: str = "sweep") -> Spec:
-    """Validate a spec given as a dict (the parsed TOML)."""
+def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: str = "sweep", folder=None,
+               robot=None) -> Spec:
+    """Validate a spec given as a dict (the parsed TOML); paths resolve from ``folder`` (None: as given),
+    ``robot`` is a robot profile under ``[base]``."""
     check_tables(doc, source, SECTIONS)
     sw = doc.get("sweep", {})
     for k, v in sw.items():
@@ -346,7 +379,8 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
     spec = Spec(name=name, description=sw.get("description", ""), seed=sw.get("seed", 0),
                 traces=sw.get("traces", True), compress=sw.get("compress", False),
                 batch_size=sw.get("batch_size"), source=source, text=text, aliases=aliases)
-    spec.base, spec.grid, spec.random, spec.samples = parse_doc_runs(doc, source, aliases)
+    spec.base, spec.grid, spec.random, spec.samples = parse_doc_runs(doc, source, aliases, folder=folder,
+                                                                     robot=robot)
     ctrls = spec.controllers
     for table, keys in (("base", spec.base), ("grid", spec.grid), ("random", spec.random)):
         check_tuning_owners(keys, ctrls, aliases, source, table)
@@ -412,6 +446,8 @@ def _expand(spec: Spec) -> list[dict]:
         base = {k: v for k, v in spec.base.items() if _applies(k, c, names)}
         base["controller"] = c
         rand = [(k, d, P.get(k)) for k, d in spec.random.items() if _applies(k, c, names)]
+        # The robot the draws perturb: its drawn keys' values before the draws (None: the robot's default).
+        nominal = {k: spec.base.get(k) for k, _, _ in rand if k.split(".", 1)[0] in ROBOT_GROUPS}
         if c in spec.aliases:
             base[ALIAS_PREFIX + c] = spec.aliases[c]
         for point in itertools.product(*[v for _, v in axes]) if axes else [()]:
@@ -424,6 +460,8 @@ def _expand(spec: Spec) -> list[dict]:
                         if (k, s) not in draws:
                             draws[k, s] = d.draw(spec.seed, s, p)
                         cfg[k] = draws[k, s]
+                    if nominal:
+                        cfg["nominal"] = nominal
                 check_run(cfg, spec.source, lengths)
                 rid = run_id(cfg)
                 if rid in ids:

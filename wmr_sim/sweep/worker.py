@@ -26,7 +26,7 @@ import numpy as np
 
 from ..run import RunDef, canonical_json
 from ..store import jsonable
-from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_controllers, build_plant,  # noqa: F401
+from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_controllers, build_plant, nominal, robot_keys,  # noqa: F401
                             controller_params, is_noisy, make_edit, simulate, trace_metrics, tuning)
 
 __all__ = ["run_batch", "run_one", "make_edit", "build_plant", "METRIC_NAMES", "WHEEL_METRICS",
@@ -76,8 +76,9 @@ def _plant_for(rd: RunDef):
 
 def _controllers_for(rd: RunDef):
     design = rd.get("design.model")
+    robot = rd.plant_config if design == "identified" else robot_keys(nominal(rd)) if design == "auto" else None
     key = canonical_json({"name": rd.controller_ref, "tuning": tuning(rd), "design": design,
-                          **({"robot": rd.plant_config} if design == "identified" else {})})
+                          **({"robot": robot} if robot is not None else {})})
     loop = _lru_get(_ctrls, key, lambda: build_controllers(rd), CTRL_CACHE_SIZE)
     return (loop if getattr(loop, "mimo", False) else list(loop)), key
 
@@ -96,6 +97,8 @@ def run_one(run: dict, traces: bool = True, compress: bool = False) -> dict:
     cfg = run["config"]
     row = {"run_id": run["run_id"], "status": "ok", "error": None, "config_json": canonical_json(cfg)}
     row.update(cfg)
+    if "nominal" in cfg:                # the drawn robot keys' nominal values: one JSON column
+        row["nominal"] = canonical_json(cfg["nominal"])
     t_start = time.perf_counter()
     data = None
     pkey = ckey = None
