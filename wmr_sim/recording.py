@@ -23,6 +23,9 @@ to a temporary name and moved into place (no half-written recording).
 ``replay`` opens a recording in the native viewer, or (``web``) serves it and
 the layout over HTTP on 127.0.0.1 to rerun's web viewer, which the rerun binary
 hosts without its gRPC proxy (docs/replay.md: the address, SSH tunnels, idle CPU).
+Every server it starts, the native viewer's included, listens on 127.0.0.1 only.
+It reads each recording to its end first (:func:`read_recording`) and refuses a
+truncated or damaged one; a merge never writes over one of its inputs.
 
 References
 ----------
@@ -31,8 +34,10 @@ rerun-sdk 0.46.1 (``RecordingStream.send_columns``, ``Transform3D.columns``,
 """
 from __future__ import annotations
 
+import contextlib
 import http.server
 import os
+import re
 import shutil
 import signal
 import socket
@@ -41,6 +46,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 from urllib.parse import quote, urlencode
 
@@ -48,8 +54,8 @@ import numpy as np
 
 from .errors import ConfigError, ReplayError
 
-__all__ = ["record_trace", "merge_recordings", "write_blueprint", "rerun_binary", "replay", "serve_web",
-           "web_viewer_address",
+__all__ = ["record_trace", "merge_recordings", "check_merge_output", "read_recording", "write_blueprint",
+           "rerun_binary", "replay", "serve_web", "native_viewer_command", "web_viewer_address",
            "VISUAL_GROUP", "ReplayError"]
 
 #: MJCF geom group of the visual geoms (robot_mjcf/wmr.xml, default class "visual").
@@ -287,34 +293,38 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
     ``plots/<wheel>/voltage/<label>``, all on the shared timelines, so one 3D view shows every
     robot and one plot every run. ``labels`` default to the file names. Returns the file and the
     entity the layout's eye should follow (the first run's frame).
+
+    Refused (:class:`ReplayError`) before anything is written: an ``out`` that is one of the
+    inputs (same path, symlink or hard link: :func:`check_merge_output`), and an input that is
+    not a whole single-run recording (:func:`read_recording`; a combined one is a ConfigError).
     """
     import rerun as rr
-    from rerun.chunk import RrdReader
 
-    from .store import atomic_path
-    files = [_check_recording(Path(f)) for f in files]
+    from .store import atomic_path, check_writable
+    files = [Path(f) for f in files]
     if len(files) < 2:
         raise ConfigError(f"replay: merging needs at least two recordings, got {len(files)}")
+    out = check_merge_output(files, out)
+    check_writable(out)
+    runs = []                                     # every input read to its end before the output is opened
+    for f in files:
+        chunks = read_recording(f)
+        runs_in = _combined_runs(chunks)
+        if runs_in is not None:
+            raise ConfigError(f"replay: {f} is already a combined recording (runs {', '.join(runs_in)}); "
+                              f"expected single-run recordings: give the runs' own files instead "
+                              f"(reproduce writes them beside it)")
+        runs.append(chunks)
     labels = list(labels) if labels is not None else [_run_label(f.name, i) for i, f in enumerate(files)]
     if len(set(labels)) != len(labels):
         labels = [f"{lab}_{i}" for i, lab in enumerate(labels)]
-    out = Path(out)
     rec = rr.RecordingStream(APP_ID, recording_id=f"merged-{out.stem}")
     with atomic_path(out, suffix=".rrd") as tmp:
         rec.save(str(tmp))
         try:
             rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
             ground_done = False
-            for i, (f, label) in enumerate(zip(files, labels)):
-                try:
-                    chunks = RrdReader(str(f)).stream().to_chunks()
-                except Exception as exc:                  # a truncated or foreign file
-                    raise ReplayError(f"replay: {f} cannot be read as a rerun recording: {exc}") from None
-                runs_in = _combined_runs(chunks)
-                if runs_in is not None:
-                    raise ConfigError(f"replay: {f} is already a combined recording (runs {', '.join(runs_in)}); "
-                                      f"expected single-run recordings: give the runs' own files instead "
-                                      f"(reproduce writes them beside it)")
+            for i, (chunks, label) in enumerate(zip(runs, labels)):
                 color = [*RUN_COLORS[i % len(RUN_COLORS)], 255]
                 geoms = set()
                 for c in chunks:
@@ -339,6 +349,148 @@ def merge_recordings(files, out, labels=None) -> tuple[Path, str]:
         finally:
             rec.disconnect()
     return out, f"/world/{labels[0]}/robot/frame/boxes"
+
+
+def check_merge_output(files, out) -> Path:
+    """``out`` as a Path if a merge may write it; :class:`ReplayError` if it is one of ``files``.
+
+    The same file under any name counts: the same resolved path (``./a.rrd``, ``../x/a.rrd``, a
+    symlink to it, a path through a symlinked folder) or the same inode and device (a hard link).
+    A folder is refused too.
+    """
+    out = Path(out)
+    if out.is_dir():
+        raise ReplayError(f"replay: --merge {out}: expected the path of the .rrd file to write, got a folder")
+    try:
+        out_stat = os.stat(out)                   # follows symlinks: the file a write would replace
+    except OSError:
+        out_stat = None
+    target = out.resolve()
+    for f in files:
+        f = Path(f)
+        how = None
+        if f.resolve() == target:
+            if out.is_symlink():
+                how = f"a symlink to it ({out} -> {target})"
+            elif f.absolute() == out.absolute():
+                how = "the same path"
+            else:
+                how = f"the same file by another path (both resolve to {target})"
+        elif out_stat is not None:
+            try:
+                if os.path.samestat(out_stat, os.stat(f)):
+                    how = f"a hard link to it (inode {out_stat.st_ino} on device {out_stat.st_dev})"
+            except OSError:
+                pass
+        if how is not None:
+            raise ReplayError(f"replay: --merge {out} would write over the input recording {f}: expected an "
+                              f"output file that is none of the inputs, got {how}")
+    return out
+
+
+# -- reading a recording back, whole --------------------------------------------------------------
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+#: A line of rerun's Rust log (``2026-01-01T00:00:00Z  WARN target: message``) at WARN or ERROR.
+_RUST_PROBLEM = re.compile(r"^\S+\s+(WARN|ERROR)\s+(\S+?):\s+(.*)$")
+
+
+@contextlib.contextmanager
+def _stderr_to_text():
+    """For the block, file descriptor 2 goes to a temporary file: rerun's Rust side logs its warnings
+    there, not through Python. Yields a list that holds the captured text afterwards (nothing is
+    captured when fd 2 cannot be duplicated)."""
+    out: list[str] = []
+    try:
+        if sys.stderr is not None:
+            sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield out
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield out
+        finally:
+            try:
+                if sys.stderr is not None:
+                    sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _one_line(msg) -> str:
+    """rerun's message on one line, up to its first full stop (the rest is advice on rerun's API)."""
+    text = " ".join(str(msg).split()).split(" File path:")[0]
+    head, dot, _ = text.partition(". ")
+    return head + ("." if dot else "")
+
+
+def read_recording(path) -> list:
+    """Every chunk of the recording at ``path``, read to its end with rerun's own reader
+    (``rerun.chunk.RrdReader``); :class:`ReplayError` unless it is whole.
+
+    Whole means: rerun decodes the file to its end with no error, no ``RerunWarning`` and no WARN
+    or ERROR in rerun's log (captured from file descriptor 2), it holds a recording, and its
+    footer's manifest counts as many chunks as were decoded. A truncated file has no footer:
+    rerun 0.46 then warns ("RRD file has no footer/manifest", a ``RerunWarning``), logs
+    "Ignoring the incomplete last message of a truncated RRD: N bytes at byte offset K" and
+    returns the chunks before the cut; a damaged one raises (e.g. an lz4 codec error). The
+    ``RerunWarning`` comes with every read; the log line only once per process for a given cut
+    (and not at all with ``RUST_LOG=error``), so it only adds detail to the message.
+    Warnings that are not rerun's pass through; so does other text written to fd 2 meanwhile.
+    The format has no checksum: a byte changed inside compressed data may decode to other
+    values without any error (about a quarter of single-byte changes did, here).
+    """
+    from rerun.chunk import RrdReader
+    from rerun.error_utils import RerunWarning
+
+    p = _check_recording(Path(path))
+    problems: list[str] = []
+    no_manifest = None
+    chunks = None
+    with warnings.catch_warnings(record=True) as caught, _stderr_to_text() as logged:
+        warnings.simplefilter("always")
+        try:
+            reader = RrdReader(str(p))
+            chunks = reader.stream().to_chunks()
+            try:
+                n_manifest = len(reader.store())
+            except Exception as exc:            # no footer (rerun has warned about it when opening)
+                no_manifest = _one_line(exc)
+            else:
+                if n_manifest != len(chunks):
+                    problems.append(f"its footer lists {n_manifest} chunks, {len(chunks)} were decoded")
+        except Exception as exc:                  # a damaged or foreign stream, no recording in it
+            problems.append(_one_line(exc))
+    for w in reversed(caught):
+        if issubclass(w.category, RerunWarning):
+            problems.insert(0, _one_line(w.message))
+    for w in caught:
+        if not issubclass(w.category, RerunWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if no_manifest is not None and not any("footer" in q for q in problems):
+        problems.append(no_manifest)
+    rest = []
+    for line in (logged[0] if logged else "").splitlines(keepends=True):
+        m = _RUST_PROBLEM.match(_ANSI.sub("", line).strip())
+        if m:
+            problems.append(f"{m.group(1)} {m.group(2)}: {m.group(3)}")
+        else:
+            rest.append(line)
+    if rest and sys.stderr is not None:
+        sys.stderr.write("".join(rest))
+        sys.stderr.flush()
+    if problems:
+        seen = list(dict.fromkeys(problems))
+        raise ReplayError(f"replay: {p} is truncated or damaged ({p.stat().st_size} bytes): expected a whole rerun "
+                          f"recording that rerun's reader decodes to its end without warnings, got: "
+                          f"{'; '.join(seen)}; record the run again")
+    return chunks
 
 
 def _log_robot(rec, rr, trace, plant, timeline) -> None:
@@ -400,9 +552,29 @@ def rerun_binary() -> str:
                       "reinstall with pip install rerun-sdk")
 
 
+#: Where the native viewer's own server listens: rerun binds 0.0.0.0 unless told, and with a fixed
+#: port it streams the recording into whatever process already listens there ("Assuming it's a
+#: Rerun Viewer"); ``auto`` starts a new viewer, on 9876 if free, else on a free port.
+NATIVE_VIEWER_LISTEN = ("--bind", "127.0.0.1", "--port", "auto")
+
+
 def replay_command(path, blueprint=None) -> list[str]:
-    """The rerun command line that opens ``path`` in the native viewer, with a layout file."""
+    """The rerun binary and what the native viewer opens: ``path`` and the layout file.
+
+    Not a command to run as it is (rerun would listen on 0.0.0.0): :func:`native_viewer_command`
+    adds where the viewer listens, and is what ``replay`` starts.
+    """
     return [rerun_binary(), str(path)] + ([str(blueprint)] if blueprint is not None else [])
+
+
+def native_viewer_command(path, blueprint=None) -> list[str]:
+    """The rerun command line that opens ``path`` (and a layout file) in the native viewer.
+
+    The viewer's server (for SDK connections; replay does not use it) listens on 127.0.0.1 only,
+    on a port no other process holds (:data:`NATIVE_VIEWER_LISTEN`).
+    """
+    cmd = replay_command(path, blueprint)
+    return [cmd[0], *NATIVE_VIEWER_LISTEN, *cmd[1:]]
 
 
 def web_viewer_command(sources, web_viewer_port: int) -> list[str]:
@@ -433,6 +605,7 @@ def _port(name: str, v: int) -> int:
 
 
 def _check_recording(p: Path) -> Path:
+    """``p`` if it is a file that starts like a rerun recording (its first bytes only)."""
     if not p.is_file():
         raise ConfigError(f"replay: recording not found: {p}")
     with open(p, "rb") as f:
@@ -453,7 +626,10 @@ def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 
 
     ``file`` may be a list of recordings: they are combined side by side
     (:func:`merge_recordings`) and shown together; with ``merge`` the combined recording is
-    written there and no viewer is started.
+    written there and no viewer is started (never over one of the inputs).
+
+    Every recording is read to its end first (:func:`read_recording`): a truncated or damaged
+    one is refused before it is merged, served or shown.
     """
     files = [file] if isinstance(file, (str, os.PathLike)) else list(file)
     if merge is not None:
@@ -468,11 +644,12 @@ def replay(file, *, web: bool = False, port: int = 9876, web_viewer_port: int = 
             p, track = merge_recordings(files, Path(tmp) / "combined.rrd")
             bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME, track)
         else:
-            p = _check_recording(Path(files[0]))
+            p = Path(files[0])
+            read_recording(p)
             bp = write_blueprint(Path(tmp) / BLUEPRINT_NAME)
         if web:
-            return serve_web([p], bp, port=port, web_viewer_port=wport, open_browser=open_browser)
-        return _run_until_stopped(_start(replay_command(p, blueprint=bp)))
+            return _serve_web([p], bp, port=port, web_viewer_port=wport, open_browser=open_browser)
+        return _run_until_stopped(_start(native_viewer_command(p, blueprint=bp)))
 
 
 def _start(cmd: list[str], **kw) -> subprocess.Popen:
@@ -669,9 +846,19 @@ def serve_web(files, blueprint=None, *, port: int = 9876, web_viewer_port: int =
     ``files`` (.rrd) and ``blueprint`` (.rbl) are served read-only over HTTP on ``port``; the rerun
     binary hosts only its web viewer on ``web_viewer_port`` (no gRPC proxy), whose page loads them.
     Prints the viewer's address to ``out`` (stdout) once the page is served, and opens it with
-    ``open_browser``. Returns 130 when stopped, else the viewer's exit code.
+    ``open_browser``. Returns 130 when stopped, else the viewer's exit code. A recording that is
+    not whole (:func:`read_recording`) is refused before anything is served.
     """
     files = [Path(f) for f in files]
+    for f in files:
+        read_recording(f)
+    return _serve_web(files, blueprint, port=port, web_viewer_port=web_viewer_port, open_browser=open_browser,
+                      out=out)
+
+
+def _serve_web(files, blueprint=None, *, port: int, web_viewer_port: int, open_browser: bool = False,
+               out=None) -> int:
+    """:func:`serve_web` of recordings already read whole."""
     served: dict[str, Path] = {}
     for f in files:
         name = f.name if f.name not in served else f"{len(served)}-{f.name}"

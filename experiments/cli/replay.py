@@ -14,13 +14,16 @@ def add_parser(sub) -> None:
     s = sub.add_parser("replay", help="open a rerun recording (.rrd) in the viewer, or serve it to the web viewer "
                                       "on 127.0.0.1",
                        description="Open a recording in the native rerun viewer, or (--web) serve it to rerun's "
-                                   "web viewer on 127.0.0.1 only and print the address that shows it. "
+                                   "web viewer and print the address that shows it; every server either way "
+                                   "listens on 127.0.0.1 only. "
                                    "From another machine: ssh -N -L 9090:127.0.0.1:9090 -L 9876:127.0.0.1:9876 "
-                                   "HOST, then open the printed address (docs/replay.md).")
+                                   "HOST, then open the printed address (docs/replay.md). Each recording is read "
+                                   "to its end first: a truncated or damaged one is refused (exit 2).")
     s.add_argument("file", metavar="FILE.rrd", nargs="+",
                    help="one recording, or several runs of one manoeuvre: shown side by side in one scene")
     s.add_argument("--merge", metavar="OUT.rrd",
-                   help="write the recordings combined side by side into OUT.rrd, open no viewer")
+                   help="write the recordings combined side by side into OUT.rrd, open no viewer; OUT.rrd "
+                        "must be none of the inputs (nor a symlink or hard link to one)")
     s.add_argument("--web", action="store_true",
                    help="serve the web viewer and the recording on 127.0.0.1 only; print the viewer's address")
     s.add_argument("--open", action="store_true", help="with --web: also open the address in the default browser")
