@@ -196,7 +196,8 @@ def _free_wheel(spec):
 
 
 def _free_wheel_step_current(use_inductance: bool, U: float, dt: float, duration: float):
-    """Current [A] and speed [rad/s] of the left wheel after each physics step of a voltage step U at t = 0."""
+    """Current [A], speed [rad/s] and electrical energy [J] of the left wheel after each physics step of a voltage
+    step U at t = 0, and the wheel's spin inertia J [kg m^2]."""
     from wmr_sim.plants import Sample
     p = DEFAULT.with_(motor=MotorParams(use_inductance=use_inductance),
                       friction=FrictionParams(compensation_v=0.0))         # no Coulomb friction either
@@ -215,7 +216,7 @@ def _free_wheel_step_current(use_inductance: bool, U: float, dt: float, duration
         for k in range(n):
             plant.advance(1)
             plant.sample(out, k)
-    return dt * np.arange(1, n + 1), out.current[:, 0], out.omega[:, 0], J
+    return dt * np.arange(1, n + 1), out.current[:, 0], out.omega[:, 0], J, out.energy[:, 0]
 
 
 def test_inductance_current_follows_the_two_pole_closed_form_on_a_free_wheel():
@@ -237,7 +238,7 @@ def test_inductance_current_follows_the_two_pole_closed_form_on_a_free_wheel():
     L = DEFAULT.motor.L
     assert L == pytest.approx(4.115e-3)                       # paper, Fig. 4
     U, dt = 12.0, 1e-5
-    t, i, w, J = _free_wheel_step_current(True, U, dt, 0.05)
+    t, i, w, J, E = _free_wheel_step_current(True, U, dt, 0.05)
     assert J == pytest.approx(2.1e-4 + 1.77e-3, rel=1e-9)      # Table 1 wheel spin inertia + armature (MJCF)
     a, b = R / L + B / J, (R * B + KM * KB) / (L * J)
     disc = math.sqrt(a * a - 4 * b)
@@ -249,6 +250,74 @@ def test_inductance_current_follows_the_two_pole_closed_form_on_a_free_wheel():
     assert i_ref.max() == pytest.approx(2.46, abs=0.01) and t[i_ref.argmax()] == pytest.approx(3.4e-3, abs=1e-4)
     assert np.max(np.abs(i - i_ref)) < 2e-4
     assert np.max(np.abs(w - w_ref)) < 1e-3 * np.max(w_ref)
+    # Energy: integral of U i dt = U q(t), the charge q = integral of i(t) dt term by term, by hand:
+    #   q(t) = U/(L J) [B t/(s1 s2) + (J s1 + B)(e^{s1 t} - 1)/(s1^2 (s1 - s2)) + (J s2 + B)(e^{s2 t} - 1)/(s2^2 (s2 - s1))]
+    # (0.8265 J at 50 ms; 0.824 J with L neglected). The callback sums U i dt per step with the current at the
+    # step's end, a rectangle rule that over-counts a rising current by about U dt i_peak / 2 = 1.5e-4 J
+    # (measured 1.47e-4 J, 0.018 % of the total); tolerance 2e-4 J.
+    q_ref = U / (L * J) * (B * t / (s1 * s2) + (J * s1 + B) * np.expm1(s1 * t) / (s1 ** 2 * (s1 - s2))
+                           + (J * s2 + B) * np.expm1(s2 * t) / (s2 ** 2 * (s2 - s1)))
+    E_ref = U * q_ref
+    assert E_ref[-1] == pytest.approx(0.8265, abs=1e-3)
+    np.testing.assert_allclose(E, E_ref, rtol=0, atol=2e-4)
     # Without the option the current jumps to U/R at the first step: far from the R-L rise.
-    _, i0, _, _ = _free_wheel_step_current(False, U, dt, 0.002)
+    _, i0, _, _, _ = _free_wheel_step_current(False, U, dt, 0.002)
     assert i0[0] == pytest.approx(U / R, rel=1e-3) and i0[0] - i_ref[0] > 2.0
+
+
+#: Spin inertia of a free wheel about its hinge [kg m^2]: Table 1's wheel (2.1e-4) plus the MJCF's armature
+#: (1.77e-3, the EMG30 rotor reflected through its gearbox, robot_mjcf/wmr.xml); the test above reads the same
+#: sum off the compiled mass matrix.
+J_FREE_WHEEL = 2.1e-4 + 1.77e-3
+
+
+def _free_wheel_first_order(U: float, t):
+    """A constant voltage U from rest on the free wheel, L = 0, no friction, by hand from Eqs. (1)-(3):
+
+        J dw/dt = Km (U - Kb w) / R - B w   ->   w(t) = w_inf (1 - exp(-t / tm)),
+        w_inf = Km U / (Km Kb + R B),  tm = J R / (Km Kb + R B),
+        theta(t) = w_inf (t - tm (1 - exp(-t / tm))),  i(t) = (U - Kb w(t)) / R,
+        E(t) = integral_0^t U i dt = (U / R) (U t - Kb theta(t)).
+
+    Returns w [rad/s], i [A], E [J] at the instants ``t`` [s]. With the paper's constants (Fig. 4, Eq. 3) and
+    J = 1.98e-3 kg m^2: tm = 29.0 ms, w_inf = 1.737 U rad/s, i(0) = U / R."""
+    t = np.asarray(t, dtype=float)
+    a = KM * KB + R * B
+    w_inf, tm = KM * U / a, J_FREE_WHEEL * R / a
+    g = -np.expm1(-t / tm)
+    w = w_inf * g
+    theta = w_inf * (t - tm * g)
+    return w, (U - KB * w) / R, U / R * (U * t - KB * theta)
+
+
+def _free_wheel_run(U: float, timestep: float, actuation: str = "callback", n: int = 51):
+    p = DEFAULT.with_(friction=FrictionParams(compensation_v=0.0))       # no Coulomb friction, no feedforward
+    plant = MujocoPlant(p, timestep=timestep, edit=_free_wheel, settle=0.0, actuation=actuation)
+    return run_closed_loop(plant, [ConstantVoltage(U), ConstantVoltage(U)], np.zeros(n))
+
+
+def test_electrical_energy_of_a_free_wheel_is_the_closed_form():
+    """The trace's electrical energy (integral of U i dt) against its closed form on a free wheel, derived by hand
+    above from the paper's motor (not from the code's energy formula). A constant 6 V from rest for 0.5 s:
+    E(0.5 s) = 0.508 J, most of it in the first tm = 29 ms, when the current is high. The simulation integrates the
+    back-EMF damping with the timestep (first order: measured 2.5 % at 1 ms, 0.25 % at 0.1 ms, the ratio 10.0),
+    so at 0.1 ms the energy must agree within 0.5 % at every sample and its error must shrink tenfold from 1 ms;
+    a formula off by a constant factor (E x 0.97: 3 %) or a wrong Kb or R fails both. The current and speed
+    follow the same closed form."""
+    U = 6.0
+    fine = _free_wheel_run(U, 1e-4)
+    w, i, E = _free_wheel_first_order(U, fine.t)
+    assert E[-1] == pytest.approx(0.5081, abs=1e-4)                    # the hand value quoted above
+    k = slice(1, None)                                                 # sample 0: nothing applied yet (E = 0)
+    assert fine.energy[0, 0] == 0.0
+    err_fine = np.max(np.abs(fine.energy[k, 0] / E[k] - 1.0))
+    assert err_fine < 5e-3, err_fine
+    # The current at sample k is that of the voltage held over the interval before it: U from k = 1 on.
+    np.testing.assert_allclose(fine.current[k, 0], i[k], rtol=0, atol=2e-3 * U / R)
+    np.testing.assert_allclose(fine.omega[k, 0], w[k], rtol=0, atol=2e-3 * w[-1])
+    coarse = _free_wheel_run(U, 1e-3)
+    err_coarse = np.max(np.abs(coarse.energy[k, 0] / E[k] - 1.0))
+    assert 7.0 < err_coarse / err_fine < 13.0, (err_coarse, err_fine)  # first order in the timestep
+    # The native dcmotor's energy is the same closed form (its speed integrated implicitly: 0.13 % at 0.1 ms).
+    nat = _free_wheel_run(U, 1e-4, "native")
+    assert np.max(np.abs(nat.energy[k, 0] / E[k] - 1.0)) < 5e-3

@@ -63,25 +63,28 @@ def test_run_ramp_on_mujoco(capsys):
     assert abs(res["metrics"]["final_error_rad_left"]) < 0.2      # tracking a 2 rad/s ramp
 
 
-@pytest.mark.parametrize("argv,words", [
-    (["--param", "ny=0"], ["ny", "[1, 500]", "got 0"]),
-    (["--param", "nu=40"], ["nu", "40"]),
-    (["--param", "na=-1"], ["na", "-1"]),
-    (["--param", "lam=-0.1"], ["lam", "-0.1"]),
-    (["--param", "lam=nan"], ["lam", "nan"]),
-    (["--param", "ny=abc"], ["ny", "abc"]),
-    (["--param", "bogus=1"], ["bogus", "ny"]),
-    (["--param", "ny"], ["NAME=VALUE"]),
+#: Each line must name the parameter, say what was expected and what was received (DESIGN.md section 5), after
+#: the program's "wmr-sim: error:" prefix (and, for a value read as text, the run key's "run: gpc." prefix).
+@pytest.mark.parametrize("argv,pattern", [
+    (["--param", "ny=0"], r"ny: expected an integer in \[1, 500\] .*, got 0$"),
+    (["--param", "nu=40"], r"nu: expected an integer in \[1, 28\] \(1 <= nu <= ny\), got 40$"),
+    (["--param", "na=-1"], r"na: expected an integer in \[0, 500\] .*, got -1$"),
+    (["--param", "lam=-0.1"], r"lam: expected a real number >= 0(\.0)?, got -0\.1$"),
+    (["--param", "lam=nan"], r"lam: expected a finite (real )?number.*, got '?nan'?"),
+    (["--param", "ny=abc"], r"ny: expected an integer.*, got 'abc'"),
+    (["--param", "bogus=1"], r"bogus: unknown (gpc )?parameter 'bogus'; expected one of \[.*'ny'.*\]$"),
+    (["--param", "ny"], r"--param: expected NAME=VALUE, got 'ny'$"),
 ])
-def test_bad_gpc_tuning_is_one_line_exit_2(capsys, argv, words):
+def test_bad_gpc_tuning_is_one_line_exit_2(capsys, argv, pattern):
+    import re
     line = one_line_error(capsys, "run", "--plant", "linear", "--controller", "gpc", *argv)
-    for w in words:
-        assert w in line, (w, line)
+    assert line.startswith("wmr-sim: error: ") and re.search(pattern, line), (pattern, line)
 
 
 def test_bad_lqmpc_r_is_one_line_exit_2(capsys):
+    import re
     line = one_line_error(capsys, "run", "--plant", "linear", "--controller", "lqmpc", "--param", "r=0")
-    assert "r" in line and "0" in line
+    assert re.fullmatch(r"wmr-sim: error: (run: lqmpc\.)?r: expected a real number > 0(\.0)?, got 0", line), line
 
 
 def test_bad_set_point_and_timestep_are_one_line_exit_2(capsys):

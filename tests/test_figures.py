@@ -84,14 +84,25 @@ def test_png_numbers_and_comment(results, fid):
     assert any(ch.isdigit() for ch in r["comment"])
 
 
-def test_deterministic(tmp_path):
-    """Two runs of the same figure give identical numbers (no randomness).
+def test_a_figures_run_with_odometer_noise_is_seeded_and_reproducible():
+    """Determinism where there is randomness to tame: a figure's run (Fig. 15's GPC step on the MuJoCo robot,
+    shortened) with odometer noise on (2 counts rms). The same seed twice gives bit-identical traces, another seed
+    other counts and so another closed loop, and the noise does reach the loop (the run differs from the
+    noise-free one). (The figures themselves draw no random numbers.)"""
+    from wmr_sim.run import simulate
+    base = figures.rundef("gpc", plant="mujoco", duration=2.0)
 
-    A determinism check only: the same function twice, so it says nothing about the numbers being right.
-    """
-    a = figures.fig13(tmp_path)
-    b = figures.fig13(tmp_path)
-    assert a["numbers"] == b["numbers"] and a["comment"] == b["comment"]
+    def noisy(seed):
+        return simulate(base.with_keys({"odometer.noise_std_counts": 2.0, "seed": seed}))
+    a, b, c = noisy(7), noisy(7), noisy(8)
+    for name in ("y", "counts", "u", "voltage", "theta", "omega", "current", "energy", "pose"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert not np.array_equal(a.counts, c.counts) and not np.array_equal(a.u, c.u)
+    clean = simulate(base)
+    assert not np.array_equal(a.counts, clean.counts) and not np.array_equal(a.u, clean.u)
+    # Noise of 2 counts rms on every sample: the noisy odometer departs from the clean robot's by counts, at rest too.
+    at_rest = a.t < 0.5                           # before the wheels move (anticipation starts 0.18 s before t0 = 1 s)
+    assert np.any(a.counts[at_rest] != 0) and np.all(clean.counts[at_rest] == 0)
 
 
 # ----------------------------------------------------------------------------- physics checks
@@ -205,9 +216,43 @@ def test_fig13_overshoot_grows_with_nu(results):
     assert overshoot_pct(tr.y[:, 0], 1.0) == pytest.approx(ov[-1], rel=1e-9)
 
 
+def _gpc_nu1_by_hand(lam, ny=28, na=18, umax=12.0, amp=1.0, t0=1.0, T=4.0):
+    """The paper's GPC with n_u = 1 (Eqs. 18-21), written here in state space on Eq. (5), independent of the
+    CARIMA matrices of controllers.gpc: with the plant's state (angle theta_k, speed w_k) and the input u_{k-1}
+    held, the angle i samples ahead is theta_k + w_k tau (1 - e^{-i Ts/tau}) + (u_{k-1} + du) h_i with
+    h_i = K (i Ts - tau (1 - e^{-i Ts/tau})) (the response of G(s) = K / (s (tau s + 1)) to a held unit step), so
+    Eq. (19) min sum_i (r_{k+i} - y_{k+i})^2 + lambda du^2 gives du = h'(r - f) / (h'h + lambda), f the free
+    response; the future set point is held beyond n_a samples (Eq. 38) and u saturated to +-12 V ("saturation
+    only", the paper's Table 4 runs). Exact ZOH of Eq. (5) for the plant. Returns u [V] per sample."""
+    K, tau, ts = 1.715, 0.09, 0.01
+    n = int(round(T / ts)) + 1
+    r = np.where(np.arange(n) * ts >= t0 - 1e-9, amp, 0.0)
+    hz = -np.expm1(-np.arange(1, ny + 1) * ts / tau)
+    h = K * (np.arange(1, ny + 1) * ts - tau * hz)
+    g = -math.expm1(-ts / tau)
+    th = w = u = 0.0
+    us = np.zeros(n)
+    for k in range(n):
+        fut = r[np.minimum(k + np.minimum(np.arange(1, ny + 1), na), n - 1)]
+        du = h @ (fut - (th + w * tau * hz + u * h)) / (h @ h + lam)
+        u = min(max(u + du, -umax), umax)
+        us[k] = u
+        th, w = th + tau * g * w + K * (ts - tau * g) * u, (1 - g) * w + K * g * u
+    return us
+
+
 def test_fig14_larger_lambda_softer_input(results):
-    umax = results["by_id"]["fig14"]["numbers"]["max_input_v"]
-    assert all(b <= a for a, b in zip(umax, umax[1:]))
+    """Fig. 14: a larger lambda gives a strictly smaller peak input, and each peak is the one of the GPC written
+    by hand above (outside reference: state-space predictions of Eq. 5, not the code's CARIMA matrices; they
+    agree to 5e-12 V). Measured: 3.232, 3.149, 2.506, 1.207 V for lambda = 0.1, 1, 10, 100; the paper's lambda = 1
+    gives 3.1 V (Table 4)."""
+    n = results["by_id"]["fig14"]["numbers"]
+    assert n["lambda"] == [0.1, 1.0, 10.0, 100.0]
+    umax = n["max_input_v"]
+    assert all(b < a for a, b in zip(umax, umax[1:])), umax
+    for lam, got in zip(n["lambda"], umax):
+        assert got == pytest.approx(np.max(np.abs(_gpc_nu1_by_hand(lam))), rel=1e-9, abs=1e-9), lam
+    assert umax[1] == pytest.approx(3.1, rel=0.1)                 # paper, Table 4: GPC max input 3.1 V
 
 
 from conftest import COUNT_RAD  # noqa: E402 - one odometer count of wheel angle [rad], by hand

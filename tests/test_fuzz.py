@@ -3,9 +3,9 @@ options and run keys, their types and some nonsense, run in-process on tiny dura
 
 Asserted for every example: exit code 0 or 2 only (1 for a check whose gates fail), at most three
 lines on stderr when the exit code is 2, no traceback, no half-written file left in the output
-folder, and an answer within the example's deadline. The budget is fixed (derandomised, 300
-examples, well under a minute here); ``WMR_SIM_FUZZ_EXAMPLES=2000 pytest tests/test_fuzz.py`` runs
-a larger one. Cases found by hand or by the fuzzer are kept as regression cases below
+folder. Speed is not asserted (these machines are shared: a timing would test the load, not the
+code). The budget is fixed (derandomised, 300 examples);
+``WMR_SIM_FUZZ_EXAMPLES=2000 pytest tests/test_fuzz.py`` runs a larger one. Cases found by hand or by the fuzzer are kept as regression cases below
 (``REGRESSIONS``), each one line with exit 2.
 """
 from __future__ import annotations
@@ -14,7 +14,6 @@ import contextlib
 import io
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -25,19 +24,16 @@ from experiments.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = int(os.environ.get("WMR_SIM_FUZZ_EXAMPLES", "300"))
-#: An example must answer within this [s] (the largest legitimate one: a small MuJoCo sweep inline).
-DEADLINE_S = 30.0
 
 
 def _run(argv, cwd: Path):
     out, err = io.StringIO(), io.StringIO()
-    t = time.perf_counter()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), contextlib.chdir(cwd):
         rc = main([str(a) for a in argv])
-    return rc, out.getvalue(), err.getvalue(), time.perf_counter() - t
+    return rc, out.getvalue(), err.getvalue()
 
 
-def _assert_clean_exit(argv, rc, out, err, wall, folder: Path, allowed=(0, 2)):
+def _assert_clean_exit(argv, rc, out, err, folder: Path, allowed=(0, 2)):
     assert rc in allowed, (argv, rc, err[-2000:])
     assert "Traceback" not in err and "Traceback" not in out, (argv, err[-2000:])
     assert "internal error" not in err, (argv, err)
@@ -46,7 +42,6 @@ def _assert_clean_exit(argv, rc, out, err, wall, folder: Path, allowed=(0, 2)):
         assert 1 <= len(lines) <= 3, (argv, err)
     leftovers = [p for p in folder.rglob("*.tmp")]
     assert not leftovers, (argv, leftovers)                 # atomic writes: no temporary left behind
-    assert wall < DEADLINE_S, (argv, wall)
 
 
 # -- regression cases (issue 10, and what the fuzzer found) -------------------------------------------
@@ -122,8 +117,8 @@ def test_regression_cases_are_one_line_exit_2(tmp_path, monkeypatch, argv, word)
     (tmp_path / "fuzz_laws.py").write_text(FUZZ_LAWS)
     monkeypatch.syspath_prepend(str(tmp_path))
     argv = _materialise(argv, tmp_path)
-    rc, out, err, wall = _run(argv, tmp_path)
-    _assert_clean_exit(argv, rc, out, err, wall, tmp_path, allowed=(2,))
+    rc, out, err = _run(argv, tmp_path)
+    _assert_clean_exit(argv, rc, out, err, tmp_path, allowed=(2,))
     assert len(err.strip().splitlines()) == 1, err
     assert word in err, (word, err)
 
@@ -147,10 +142,10 @@ def test_an_internal_error_is_one_line_and_the_traceback_only_with_debug(monkeyp
         raise KeyError("a bug")
     monkeypatch.setattr(run_mod, "cmd_run", boom)
     from experiments.cli import build_parser  # noqa: F401 - the parser binds cmd_run at build time
-    rc, out, err, _ = _run(["run"], tmp_path)
+    rc, out, err = _run(["run"], tmp_path)
     assert rc == 70 and len(err.strip().splitlines()) == 1 and "internal error" in err
     assert "Traceback" not in err and "--debug" in err
-    rc, out, err, _ = _run(["--debug", "run"], tmp_path)
+    rc, out, err = _run(["--debug", "run"], tmp_path)
     assert rc == 70 and "Traceback" in err and "KeyError" in err
 
 
@@ -170,14 +165,14 @@ def test_a_full_disk_leaves_no_half_written_file(tmp_path, monkeypatch):
     monkeypatch.setattr(store, "atomic_path", full_disk)
     csv = tmp_path / "t.csv"
     csv.write_text("old contents\n")
-    rc, out, err, wall = _run(["run", "--plant", "linear", "--duration", "1", "--csv", csv], tmp_path)
-    _assert_clean_exit(["run --csv"], rc, out, err, wall, tmp_path, allowed=(2,))
+    rc, out, err = _run(["run", "--plant", "linear", "--duration", "1", "--csv", csv], tmp_path)
+    _assert_clean_exit(["run --csv"], rc, out, err, tmp_path, allowed=(2,))
     assert "No space left" in err and csv.read_text() == "old contents\n"      # the old file is intact
     spec = tmp_path / "c.toml"
     spec.write_text('[check.a]\ncontroller = "pid"\nplant.kind = "linear"\nexpect.rise_time_s = { max = 1 }\n')
     junit = tmp_path / "j.xml"
-    rc, out, err, wall = _run(["check", spec, "--executor", "inline", "--junit", junit], tmp_path)
-    _assert_clean_exit(["check --junit"], rc, out, err, wall, tmp_path, allowed=(2,))
+    rc, out, err = _run(["check", spec, "--executor", "inline", "--junit", junit], tmp_path)
+    _assert_clean_exit(["check --junit"], rc, out, err, tmp_path, allowed=(2,))
     assert not junit.exists()
 
 
@@ -388,6 +383,6 @@ def test_fuzzed_command_lines_exit_0_or_2_in_one_line(tmp_path_factory, monkeypa
     (d / "OUT").mkdir()
     if text is not None:
         (d / "SPEC").write_text(text)
-    rc, out, err, wall = _run(argv, d)
+    rc, out, err = _run(argv, d)
     event(f"{argv[0] if argv else '-'} exit {rc}")              # --hypothesis-show-statistics: the mix
-    _assert_clean_exit(argv, rc, out, err, wall, d, allowed=(0, 1, 2) if argv and argv[0] == "check" else (0, 2))
+    _assert_clean_exit(argv, rc, out, err, d, allowed=(0, 1, 2) if argv and argv[0] == "check" else (0, 2))

@@ -217,10 +217,20 @@ def test_fallback_counted_and_safe(monkeypatch):
     assert us[-1] == 12.0
 
 
-@pytest.mark.parametrize("bad,match", [({"ny": 0}, "ny"), ({"ny": 3, "nu": 4}, "nu"), ({"na": -1}, "na"),
-                                       ({"lam": -0.1}, "lam"), ({"lam": float("inf")}, "lam"), ({"ny": "2.5"}, "ny"),
-                                       ({"nu": 1.5}, "nu"), ({"umax": -1}, "umax"), ({"dumax": 0}, "dumax"),
-                                       ({"solver": "cvx"}, "solver"), ({"lambda": 1}, "unknown parameter")])
+@pytest.mark.parametrize("bad,match", [
+    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    ({"ny": 0}, r"^ny: expected an integer in \[1, 500\] .*, got 0$"),
+    ({"ny": 3, "nu": 4}, r"^nu: expected an integer in \[1, 3\] \(1 <= nu <= ny\), got 4$"),
+    ({"na": -1}, r"^na: expected an integer in \[0, 500\] .*, got -1$"),
+    ({"lam": -0.1}, r"^lam: expected a real number >= 0(\.0)?, got -0\.1$"),
+    ({"lam": float("inf")}, r"^lam: expected a finite real number >= 0(\.0)?, got inf$"),
+    ({"ny": "2.5"}, r"^ny: expected an integer.*, got '2\.5'"),
+    ({"nu": 1.5}, r"^nu: expected an integer in \[1, 28\] .*, got 1\.5"),
+    ({"umax": -1}, r"^umax: expected a real number > 0(\.0)? V, got -1$"),
+    ({"dumax": 0}, r"^dumax: expected a real number > 0(\.0)? V/sample, got 0$"),
+    ({"solver": "cvx"}, r"^solver: expected one of \['daqp', 'osqp'\], got 'cvx'$"),
+    ({"lambda": 1}, r"^gpc: unknown parameter 'lambda'; expected one of \[.*'lam'.*\]$"),
+])
 def test_invalid_tuning(bad, match):
     with pytest.raises(TuningError, match=match):
         build("gpc", bad)

@@ -103,13 +103,23 @@ def test_unconstrained_preview_equals_batch_optimum(nc):
         assert u == pytest.approx(batch_optimum(x0, d, rprev), abs=1e-7)
 
 
-def test_nc1_is_suboptimal_but_close():
-    """Paper's n_c = 1: S_xc ~ 0 makes one move nearly optimal for a step preview (section 6.2)."""
+def test_nc1_first_move_equals_nc18():
+    """Paper's n_c = 1 (section 6.2): with K the LQR gain of the same Q, R the dual-mode cost does not couple the
+    state with the moves (S_xc = 0) nor the moves with each other (S_c = (B'PB + R) I), so each c_j is the optimal
+    one whatever n_c, and the first move of n_c = 1 is that of n_c = 18 (the exact optimum, test above) to
+    rounding. Measured: 1.9e-14 V on the step preview, up to 7.7e-14 V on random states and previews;
+    tolerance 1e-12 V."""
     c1, c18 = LQMPC(nc=1), LQMPC(nc=18)
     rprev = np.r_[np.zeros(10), np.ones(9)]
     for c in (c1, c18):
         c.reset()
-    assert c1.step(0.0, rprev) == pytest.approx(c18.step(0.0, rprev), abs=0.05)
+    assert c1.step(0.0, rprev) == pytest.approx(c18.step(0.0, rprev), abs=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x0, d, rp = rng.standard_normal(2), 0.3 * rng.standard_normal(), np.cumsum(rng.standard_normal(19))
+        set_state(c1, x0)
+        set_state(c18, x0)
+        assert c1.step(x0[0] + d, rp) == pytest.approx(c18.step(x0[0] + d, rp), abs=1e-12)
 
 
 def test_mcas_rows_against_an_independent_minimal_representation(lq40):
@@ -237,8 +247,9 @@ def test_constrained_equals_saturation_when_bounds_inactive(lq40):
     tr = run_closed_loop(LinearPlant(), [build("lqmpc", {}), build("lqmpc", {})], r)
     lq40b = LQMPC(nc=40, na=18, constrained=True)
     trc = run_closed_loop(LinearPlant(), [lq40, lq40b], r)
-    # n_c = 40 unconstrained equals n_c = 1 up to the tiny S_xc (paper section 6.2)
-    np.testing.assert_allclose(trc.u, tr.u, atol=0.05)
+    # The QP with n_c = 40 and its bounds inactive (max |u| 2.3 V) is the unconstrained law, whose first move is
+    # n_c = 1's (test_nc1_first_move_equals_nc18; paper section 6.2). Measured 1.6e-14 V; tolerance 1e-12 V.
+    np.testing.assert_allclose(trc.u, tr.u, rtol=0, atol=1e-12)
     assert lq40.fallbacks == 0
 
 
@@ -271,9 +282,18 @@ def test_mcas_cached():
     assert _mcas_cached.cache_info().hits == hits + 1
 
 
-@pytest.mark.parametrize("bad,match", [({"r": 0}, "r"), ({"r": -1}, "r"), ({"r": float("nan")}, "r"), ({"nc": 0}, "nc"),
-                                       ({"na": -1}, "na"), ({"na": "x"}, "na"), ({"umax": 0}, "umax"),
-                                       ({"R": 1}, "unknown parameter"), ({"constrained": 2}, "constrained")])
+@pytest.mark.parametrize("bad,match", [
+    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    ({"r": 0}, r"^r: expected a real number > 0(\.0)?, got 0$"),
+    ({"r": -1}, r"^r: expected a real number > 0(\.0)?, got -1$"),
+    ({"r": float("nan")}, r"^r: expected a finite real number > 0(\.0)?, got nan$"),
+    ({"nc": 0}, r"^nc: expected an integer in \[1, 100\] .*, got 0$"),
+    ({"na": -1}, r"^na: expected an integer in \[0, 500\] .*, got -1$"),
+    ({"na": "x"}, r"^na: expected an integer.*, got 'x'"),
+    ({"umax": 0}, r"^umax: expected a real number > 0(\.0)? V, got 0$"),
+    ({"R": 1}, r"^lqmpc: unknown parameter 'R'; expected one of \[.*'r'.*\]$"),
+    ({"constrained": 2}, r"^constrained: expected true or false, got 2"),
+])
 def test_invalid_tuning(bad, match):
     with pytest.raises(TuningError, match=match):
         build("lqmpc", bad)

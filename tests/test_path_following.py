@@ -133,24 +133,61 @@ def test_the_trailing_odometers_hold_the_robot_from_tipping_back():
     assert peak_pitch({}) < 15.0
 
 
-#: Cross-track RMS [m] of the open-loop path tracking before this work (issue 12, from the report of the
-#: previous version: figure-eight / rounded square), the reference of its acceptance.
-OPEN_LOOP_BEFORE = {"pid": (0.0126, 0.0046), "gpc": (0.0153, 0.0051), "lqmpc": (0.0193, 0.0351)}
+def _relative_pose(tr):
+    """The true frame pose relative to where the robot settled, in the start pose's frame: x [m], y [m]."""
+    p0 = tr.pose[0]
+    c, s = math.cos(p0[2]), math.sin(p0[2])
+    dx, dy = tr.pose[:, 0] - p0[0], tr.pose[:, 1] - p0[1]
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def _circle_cross_track_by_hand(tr, R=0.5):
+    """Cross-track error [m] of the true pose from the 0.5 m circle, by hand geometry: the circle starts at the
+    robot's rest pose heading +x and turns left, so its centre is (0, R) in the start frame and a point at
+    distance rho from the centre is R - rho to the left of the path (positive inside)."""
+    x, y = _relative_pose(tr)
+    return R - np.hypot(x, y - R)
+
+
+def _rms(a):
+    return float(np.sqrt(np.mean(np.square(a))))
 
 
 @pytest.mark.parametrize("law", ["pid", "gpc", "lqmpc"])
-def test_odometry_feedback_halves_the_cross_track_error(law):
-    """On the model robot, Kanayama's law on the odometry estimate keeps the cross-track RMS (true pose) under
-    half of the open-loop figures before this work on the figure-eight and the rounded square, within 0.2 mm of
-    the same law on the true pose (the estimate is that good: measured 0.07 mm at most), and the final position
-    error under 10 mm on the square."""
-    for i, path in enumerate(("eight", "square")):
-        _, fb = _path(law, path, "odometry")
-        _, truth = _path(law, path, "truth")
-        assert fb["cross_track_rms_m"] <= 0.5 * OPEN_LOOP_BEFORE[law][i], (law, path, fb["cross_track_rms_m"])
-        assert abs(fb["cross_track_rms_m"] - truth["cross_track_rms_m"]) < 2e-4, (law, path)
+def test_odometry_feedback_keeps_the_robot_on_the_path(law):
+    """Kanayama's law on the odometry estimate against the open loop of the same law on the same robot, the errors
+    measured on the true pose. On the 0.5 m circle the cross-track error is measured by hand geometry (distance
+    to the centre, above), and the code's metric must be that (to 5 um: it measures to the 1 mm polyline of the
+    path). On the figure-eight and the rounded square, closed paths, the final position error is by hand the
+    distance from the start.
+
+    PID and LQ-MPC leave the path in the open loop (the wheels err differently in the curves): feedback at least
+    halves the cross-track RMS on all three paths (measured: circle 3.47 -> 0.26 mm and 26.4 -> 1.05 mm, eight
+    23.1 -> 1.24 and 10.7 -> 3.4 mm, square 7.8 -> 2.2 and 32.8 -> 6.1 mm). GPC's open loop already follows the
+    circle and the square (0.06 and 1.5 mm: its wheels late alike, tests/test_path_following_section): there
+    the feedback must not cost more than 0.25 mm (measured +0.005 and +0.2 mm); on the eight it halves it
+    (3.3 -> 1.08 mm). The estimate is good enough that feedback on it is within 0.2 mm of feedback on the true
+    pose, and the robot ends within 10 mm of the end of the square (measured 2.3, 0.5, 9.5 mm)."""
+    none, fb = _path(law, "circle", "none"), _path(law, "circle", "odometry")
+    hand = {}
+    for mode, (tr, m) in (("none", none), ("odometry", fb)):
+        hand[mode] = _rms(_circle_cross_track_by_hand(tr))
+        assert m["cross_track_rms_m"] == pytest.approx(hand[mode], abs=5e-6), (law, mode)
+    if law == "gpc":
+        assert hand["odometry"] <= hand["none"] + 2.5e-4, hand
+    else:
+        assert hand["odometry"] <= 0.5 * hand["none"], hand
+    for path in ("eight", "square"):
+        (_, open_loop), (tr, fbm), (_, truth) = (_path(law, path, mode) for mode in ("none", "odometry", "truth"))
+        if law == "gpc" and path == "square":
+            assert fbm["cross_track_rms_m"] <= open_loop["cross_track_rms_m"] + 2.5e-4, (path, fbm, open_loop)
+        else:
+            assert fbm["cross_track_rms_m"] <= 0.5 * open_loop["cross_track_rms_m"], (law, path)
+        assert abs(fbm["cross_track_rms_m"] - truth["cross_track_rms_m"]) < 2e-4, (law, path)
+        x, y = _relative_pose(tr)
+        assert fbm["final_position_error_m"] == pytest.approx(math.hypot(x[-1], y[-1]), abs=1e-9)   # closed path
         if path == "square":
-            assert fb["final_position_error_m"] < 0.010, (law, fb["final_position_error_m"])
+            assert math.hypot(x[-1], y[-1]) < 0.010, (law, x[-1], y[-1])
 
 
 def test_sideways_travel_by_hand():

@@ -94,9 +94,17 @@ def test_table4_pid_linear_model():
     np.testing.assert_allclose(tr.y[:, 0], tr.y[:, 1])
 
 
-@pytest.mark.parametrize("bad,match", [({"kp": 0}, "kp"), ({"tau_i": -1}, "tau_i"), ({"tau_d": float("nan")}, "tau_d"),
-                                       ({"n": "x"}, "n"), ({"umax": 0}, "umax"), ({"kd": 1}, "unknown parameter"),
-                                       ({"constrained": "maybe"}, "constrained"), ({"kp": True}, "kp")])
+@pytest.mark.parametrize("bad,match", [
+    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    ({"kp": 0}, r"^kp: expected a real number > 0(\.0)? V/rad, got 0$"),
+    ({"tau_i": -1}, r"^tau_i: expected a real number > 0(\.0)? s, got -1$"),
+    ({"tau_d": float("nan")}, r"^tau_d: expected a finite real number > 0(\.0)? s, got nan$"),
+    ({"n": "x"}, r"^n: expected a finite (real )?number.*, got 'x'"),
+    ({"umax": 0}, r"^umax: expected a real number > 0(\.0)? V, got 0$"),
+    ({"kd": 1}, r"^pid: unknown parameter 'kd'; expected one of \[.*'kp'.*\]$"),
+    ({"constrained": "maybe"}, r"^constrained: expected true or false, got 'maybe'"),
+    ({"kp": True}, r"^kp: expected a finite real number > 0(\.0)? V/rad, got True \(bool\)$"),
+])
 def test_invalid_tuning(bad, match):
     with pytest.raises(TuningError, match=match):
         build("pid", bad)

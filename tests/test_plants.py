@@ -112,9 +112,27 @@ def test_friction_feedforward_sign():
     assert np.allclose(tr.voltage[10:, 0], 2.66) and np.allclose(tr.voltage[10:, 1], -2.66)
 
 
-def test_voltage_is_limited_to_12V():
-    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(30.0), ConstantVoltage(-30.0)], np.zeros(20))
-    assert np.all(np.abs(tr.voltage) <= 12.0)
+#: The supply bound, typed from the paper (section 2: a 12 V battery; Eqs. 22-24 and 47: |U| <= 12 V).
+U_MAX_PAPER = 12.0
+
+
+def test_voltage_is_limited_to_exactly_12V():
+    """The terminal voltage is clamped at the paper's +-12 V: reached exactly when the command exceeds it, never
+    exceeded, and a command below it passes unchanged (a clamp at 11.4 V, or any bound but 12 V, fails here)."""
+    plant = MujocoPlant()
+    tr = run_closed_loop(plant, [ConstantVoltage(30.0), ConstantVoltage(-30.0)], np.zeros(20))
+    assert np.all(tr.voltage[:, 0] == U_MAX_PAPER) and np.all(tr.voltage[:, 1] == -U_MAX_PAPER)
+    assert plant.callback.voltage == [U_MAX_PAPER, -U_MAX_PAPER]           # what the motor model was given
+    # Just inside the bound: 11.0 V + the 0.66 V friction feedforward (paper section 3.2) = 11.66 V, unclamped;
+    # 11.5 V + 0.66 V = 12.16 V is clamped to 12 V exactly.
+    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(11.0), ConstantVoltage(-11.5)], np.zeros(20))
+    assert np.all(tr.voltage[:, 0] == 11.0 + 0.66) and np.all(tr.voltage[:, 1] == -U_MAX_PAPER)
+    # On the linear plant (no feedforward): 12 V passes as it is, 12.5 V is clamped to 12 V.
+    tr = run_closed_loop(LinearPlant(), [ConstantVoltage(U_MAX_PAPER), ConstantVoltage(-12.5)], np.zeros(20))
+    assert np.all(tr.voltage[:, 0] == U_MAX_PAPER) and np.all(tr.voltage[:, 1] == -U_MAX_PAPER)
+    # And the linear plant integrated that 12 V: theta(1 step) = K U (Ts - tau (1 - exp(-Ts / tau))), Eq. (5).
+    K, tau, ts = 1.715, 0.09, 0.01
+    assert tr.theta[1, 0] == pytest.approx(K * U_MAX_PAPER * (ts - tau * (1 - np.exp(-ts / tau))), rel=1e-12)
 
 
 def test_control_period_must_be_a_whole_multiple_of_the_timestep():

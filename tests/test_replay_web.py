@@ -56,13 +56,22 @@ def _missing() -> str | None:
     return None
 
 
+def _under_ci() -> bool:
+    """Whether the tests run under CI: ``$CI`` set to anything but an empty, "0", "false" or "no" value, in any
+    case (CI services set CI=true; this workplace's CI runs ``.ci/run`` with CI=true)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
 @pytest.fixture(scope="module", autouse=True)
 def _browser_available():
+    """Skip only when the browser (or selenium) is missing AND not under CI; under CI a missing browser fails,
+    since .ci/run installs it: a CI that skipped would pass without ever having opened the replay."""
     why = _missing()
-    if why is not None:
-        if os.environ.get("CI", "") not in ("", "0", "false"):
-            pytest.fail(f"browser test cannot run in CI: {why}")
-        pytest.skip(why)
+    if why is None:
+        return
+    if _under_ci():
+        pytest.fail(f"browser test cannot run in CI: {why}")
+    pytest.skip(why)
 
 
 @pytest.fixture(scope="module")

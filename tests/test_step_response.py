@@ -13,6 +13,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytestmark = pytest.mark.step_response
@@ -34,7 +35,7 @@ def test_the_codes_copy_of_table4_is_the_papers():
 @pytest.fixture(scope="module")
 def table():
     from experiments.table4 import table4
-    return table4("mujoco")
+    return table4("mujoco", with_traces=True)
 
 
 CHECKS = Path(__file__).resolve().parents[1] / "experiments" / "checks"
@@ -105,3 +106,35 @@ def test_mpc_uses_less_electrical_energy_than_pid(table):
     rows = table["rows"]
     for name in ("gpc", "lqmpc"):
         assert rows[name]["electrical_energy_j"] < rows["pid"]["electrical_energy_j"]
+
+
+# Paper, Fig. 4 (EMG30 seen from the wheel): R [ohm], Kb [V s/rad]; and Ts [s].
+R_PAPER, KB_PAPER, TS = 4.5, 0.5335, 0.01
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_current_is_eq1_with_the_papers_motor(table, name):
+    """The recorded armature current against Eq. (1) with L neglected, i = (U - Kb w) / R, evaluated here with the
+    paper's R and Kb on the run's own terminal voltage and wheel speed: the current at sample k is that of the
+    voltage held over the interval before it. A motor model with another Kb (e.g. 5 % more) or R fails."""
+    tr, _ = table["_traces"][name]
+    i_hand = (tr.voltage[:-1] - KB_PAPER * tr.omega[1:]) / R_PAPER
+    np.testing.assert_allclose(tr.current[1:], i_hand, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_electrical_energy_is_the_integral_of_u_i_by_hand(table, name):
+    """Table 4's electrical energy on MuJoCo against the integral of U i dt computed here from the run's own
+    terminal voltage and true wheel angle, with the paper's motor: over each zero-order-hold interval U is
+    constant and i = (U - Kb dtheta/dt) / R (Eq. 1, L neglected), so, by hand,
+    integral U i dt = U (U Ts - Kb (theta_{k+1} - theta_k)) / R. The energy at the last sample covers the
+    intervals before it. The free-wheel closed form (tests/test_actuation.py) checks the same energy against
+    physics; this checks what the table reports (an energy scaled by 0.97, or a Kb 5 % off, fails)."""
+    tr, _ = table["_traces"][name]
+    for j in (0, 1):
+        u, dth = tr.voltage[:-1, j], np.diff(tr.theta[:, j])
+        e_hand = float(np.sum(u * (u * TS - KB_PAPER * dth) / R_PAPER))
+        assert tr.energy[-1, j] == pytest.approx(e_hand, rel=1e-9)
+        np.testing.assert_allclose(tr.energy[1:, j], np.cumsum(u * (u * TS - KB_PAPER * dth) / R_PAPER),
+                                   rtol=1e-9, atol=1e-12)
+    assert table["rows"][name]["electrical_energy_j"] == pytest.approx(tr.energy[-1, 0], rel=1e-12)
