@@ -27,6 +27,7 @@ import pytest
 from wmr_sim.sweep import expand, load_spec, run_sweep
 from test_sweep import _comparable, _rows, _traces, _write  # noqa: F401 - the shared sweep helpers
 from wmr_sim.sweep.runner import NONDETERMINISTIC  # noqa: F401
+from wmr_sim.sweep.worker import CHILD_MARK
 
 def _spec(name: str, seed: int, batch_size: int, base: str, samples: int, mass=(0.8, 1.2), grid: str = "") -> str:
     """A sweep spec: [sweep] name, seed, batch size; [base] and [grid] lines; ``samples`` draws of the mass."""
@@ -184,8 +185,8 @@ LONG_BATCHES = _spec("long", 2, 40, 'controller = "gpc"\nsetpoint = { kind = "st
 
 
 def _ready_workers(pid: int) -> int:
-    """Worker processes of ``pid`` that ignore SIGINT, i.e. whose initializer (worker_init) has run (Linux /proc):
-    until then they only hold it blocked, inherited from the spawn."""
+    """Worker processes of ``pid`` that ignore SIGINT, i.e. whose start (worker.child_main) has run (Linux /proc):
+    until then they only hold it blocked, inherited from the thread that started them."""
     n = 0
     for d in os.listdir("/proc"):
         if not d.isdigit():
@@ -196,7 +197,7 @@ def _ready_workers(pid: int) -> int:
         except OSError:
             continue
         ppid = int(re.search(r"PPid:\s+(\d+)", status).group(1))
-        if ppid == pid and b"spawn_main" in cmd:
+        if ppid == pid and CHILD_MARK.encode() in cmd:
             ignored = int(re.search(r"SigIgn:\s+([0-9a-f]+)", status).group(1), 16)
             n += bool(ignored & (1 << (signal.SIGINT - 1)))
     return n
@@ -251,6 +252,7 @@ def test_second_ctrl_c_stops_at_once_with_exit_130(tmp_path):
     assert not list(out.rglob("*.tmp"))
     m = json.loads((out / "manifest.json").read_text())
     assert m["sessions"][-1]["status"] == "interrupted"
+    assert _workers_of(proc.pid) == []             # the workers were stopped with it
 
 
 #: 2 batches of 4: both handed to the two workers at once.
@@ -272,24 +274,298 @@ def test_first_ctrl_c_while_local_workers_start_still_stores_the_running_batches
 
 
 @pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
-def test_a_ctrl_c_while_local_workers_are_spawned_reaches_the_parent_and_not_the_worker():
-    """The window in which local workers are spawned: a Ctrl-C there is handled by the parent's handler
-    (it was ignored before, and a sweep interrupted then ran to its end with exit 0, as CI saw once), and a
-    process started there inherits SIGINT blocked, so it cannot die of it before worker_init runs."""
-    from wmr_sim.sweep.runner import _sigint_held
+def test_a_ctrl_c_or_sigterm_while_local_workers_are_spawned_reaches_the_parent_and_not_the_worker():
+    """The window in which a worker process is started (worker.signals_held): a Ctrl-C or SIGTERM there is
+    handled by the parent's handler (it was ignored before, and a sweep interrupted then ran to its end with
+    exit 0, as CI saw once), and a process started there inherits both blocked, so it cannot die of them
+    before child_main ignores them."""
+    from wmr_sim.sweep.worker import signals_held
     seen = []
-    old = signal.signal(signal.SIGINT, lambda signum, frame: seen.append(signum))
+    old = {s: signal.signal(s, lambda signum, frame: seen.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        with _sigint_held():
+        with signals_held():
             child = subprocess.run([sys.executable, "-c", "print(open('/proc/self/status').read())"],
                                    capture_output=True, text=True, check=True).stdout
             os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
         t = time.monotonic()
-        while not seen and time.monotonic() - t < 5:
+        while len(seen) < 2 and time.monotonic() - t < 5:
             time.sleep(0.01)
     finally:
-        signal.signal(signal.SIGINT, old)
-    assert seen == [signal.SIGINT]
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert sorted(seen) == sorted([signal.SIGINT, signal.SIGTERM])
     blocked = int(re.search(r"SigBlk:\s+([0-9a-f]+)", child).group(1), 16)
-    assert blocked & (1 << (signal.SIGINT - 1))
-    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())   # unblocked after the window
+    assert blocked & (1 << (signal.SIGINT - 1)) and blocked & (1 << (signal.SIGTERM - 1))
+    assert not {signal.SIGINT, signal.SIGTERM} & signal.pthread_sigmask(signal.SIG_BLOCK, set())   # unblocked after
+
+
+# -- outside code in the workers ---------------------------------------------------------------------------
+#: An outside law that misbehaves at its 5th step as its ``mode`` says; otherwise a proportional law.
+LAWS = '''
+import os, signal, sys, time
+
+
+class Law:
+    preview = 1
+    DEFAULTS = {"mode": "ok", "gain": 5.0}
+    PARAM_KINDS = {"mode": "str", "gain": "real"}
+
+    def __init__(self, model=None, mode="ok", gain=5.0):
+        self.mode, self.gain, self.k = mode, gain, 0
+
+    def reset(self, y0=0.0, u0=0.0):
+        self.k = 0
+
+    def step(self, y, r):
+        self.k += 1
+        if self.k == 5:
+            m = self.mode
+            if m == "exit":
+                sys.exit(0)
+            if m == "osexit":
+                os._exit(0)
+            if m == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            if m == "sleep":
+                time.sleep(3600)
+            if m == "spin":
+                while True:
+                    pass
+            if m == "swallow":            # holds on to the run: catches whatever stops it, for 3 s
+                t = time.monotonic()
+                while time.monotonic() - t < 3:
+                    try:
+                        while True:
+                            pass
+                    except BaseException:
+                        pass
+            if m == "deaf":               # no SIGALRM reaches it: only killing its process stops it
+                signal.signal(signal.SIGALRM, signal.SIG_IGN)
+                while True:
+                    pass
+            if m == "interrupt":
+                raise KeyboardInterrupt
+            if m == "print":
+                print("law-says-hello")
+                os.write(1, b"law-writes-fd1\\n")
+        return self.gain * (r[0] - y)
+'''
+
+
+def _law_spec(modes, name="outside", extra="") -> str:
+    return (f'[sweep]\nname = "{name}"\n{extra}\n[controllers]\nw = "sweeplaws:Law"\n[base]\ncontroller = "w"\n'
+            f'plant.kind = "linear"\nsetpoint = {{ t0 = 0.1, duration = 0.5 }}\n[grid]\n'
+            f'w.mode = {json.dumps(modes)}\n')
+
+
+@pytest.fixture()
+def laws(tmp_path, monkeypatch):
+    """tmp_path/sweeplaws.py importable here, in worker processes (sys.path is handed down) and in children
+    started with this environment (PYTHONPATH)."""
+    (tmp_path / "sweeplaws.py").write_text(LAWS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+    return tmp_path
+
+
+def _workers_of(pid: int) -> list[int]:
+    """Live worker processes started by process ``pid`` (their command line names it: worker.Child), wherever
+    they were reparented to (Linux /proc)."""
+    found = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            argv = Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
+            state = re.search(r"State:\s+(\S)", Path(f"/proc/{d}/status").read_text()).group(1)
+        except (OSError, AttributeError):
+            continue
+        if len(argv) > 3 and CHILD_MARK.encode() in argv[2] and argv[3] == str(pid).encode() and state not in "ZX":
+            found.append(int(d))
+    return found
+
+
+def _by_mode(out: Path) -> dict:
+    return {r["w.mode"]: r for r in _rows(out)}
+
+
+#: mode -> (status, what its error says)
+EXPECTED = {"ok": ("ok", None), "print": ("ok", None), "exit": ("failed", "SystemExit(0)"),
+            "osexit": ("failed", "worker process died (exit code 0) while running this run"),
+            "kill": ("failed", "worker process died (signal 9, SIGKILL) while running this run"),
+            "sleep": ("failed", "timed out after 2 s (--timeout)"),
+            "swallow": ("failed", "timed out after 2 s (--timeout)"),
+            "deaf": ("failed", "timed out after 2 s (--timeout); it did not stop within 5 s more, so its worker "
+                               "process was killed"),
+            "interrupt": ("failed", "KeyboardInterrupt() raised by controller 'w'")}
+
+
+def _assert_outcomes(out: Path, modes) -> None:
+    rows = _by_mode(out)
+    assert sorted(rows) == sorted(modes)
+    for m in modes:
+        status, words = EXPECTED[m]
+        assert rows[m]["status"] == status, (m, rows[m]["error"])
+        assert (rows[m]["error"] is None) if words is None else (words in rows[m]["error"]), (m, rows[m]["error"])
+        assert "\n" not in (rows[m]["error"] or "")
+    ok = {r["run_id"] for r in rows.values() if r["status"] == "ok"}
+    assert {p.stem for p in (out / "traces").glob("*.npz")} == ok
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads worker processes from /proc")
+def test_outside_code_that_exits_kills_or_hangs_its_process_fails_only_its_run(laws):
+    """Measured before: a law calling sys.exit(0) in a local worker gave exit 0, 2 of 6 runs stored and a
+    'complete' manifest. Now every run is stored, each failure says what happened, the command exits 1 for
+    the two runs whose worker died, and what the law printed is on stderr, not stdout."""
+    modes = ["ok", "exit", "osexit", "kill", "sleep", "swallow", "deaf", "interrupt", "print"]
+    spec = _write(laws, _law_spec(modes))
+    proc = subprocess.Popen([sys.executable, "-m", "experiments.cli", "sweep", str(spec), "--out", "o", "--workers",
+                             "2", "--timeout", "2", "--quiet"], cwd=laws, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("wmr-sim: error: 2 run(s) failed because their worker process died") and \
+        "--resume --retry-failed" in last, last
+    assert "law-says-hello" in err and "law-writes-fd1" in err
+    assert "law-" not in out and out.startswith("sweep outside: 9 runs")
+    _assert_outcomes(laws / "o", modes)
+    m = json.loads((laws / "o" / "manifest.json").read_text())
+    s = m["sessions"][-1]
+    assert (s["ran"], s["ok"], s["failed"], s["lost"], s["status"]) == (9, 2, 7, 2, "incomplete")
+    assert m["runs_stored"] == 9 and s["timeout"] == 2.0
+    assert _workers_of(proc.pid) == []                  # none outlives the sweep
+
+
+def test_outside_code_on_dask_workers_fails_only_its_run(laws):
+    """On a dask LocalCluster the same: each dask worker runs its batches in a worker process of its own, so
+    the dask worker lives and only the run that ended its process fails (dask would otherwise retry the
+    batch on every worker and give up: KilledWorker)."""
+    pytest.importorskip("distributed")
+    modes = ["ok", "exit", "osexit", "kill", "sleep", "print"]
+    spec = _write(laws, _law_spec(modes, "outside_dask", "batch_size = 2"))
+    res = run_sweep(spec, laws / "o", executor="dask", workers=2, timeout=2, show_progress=False)
+    assert (res.ran, res.ok, res.lost) == (6, 2, 2), res.errors
+    _assert_outcomes(laws / "o", modes)
+
+
+def test_inline_and_threaded_runs_keep_their_time_limit_and_outside_exits(laws):
+    """In this process: a limit by SIGALRM in the main thread, by a watchdog thread elsewhere; SystemExit is a
+    failed run either way, and so is a KeyboardInterrupt of the run's code where no Ctrl-C can come from (a
+    thread)."""
+    from wmr_sim.sweep import expand, parse_spec
+    from wmr_sim.sweep.runner import run_rows
+    from wmr_sim.sweep.worker import run_one
+    import tomllib
+    modes = ["ok", "spin", "swallow", "exit"]
+    runs = expand(parse_spec(tomllib.loads(_law_spec(modes)), source="inline"))
+    expected = {**EXPECTED, "spin": ("failed", "timed out after 1 s (--timeout)"),
+                "swallow": ("failed", "timed out after 1 s (--timeout)")}
+    rows = run_rows(runs, executor="inline", timeout=1)
+    for r in rows.values():
+        status, words = expected[r["w.mode"]]
+        assert r["status"] == status and (words is None or words in r["error"]), r
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    assert signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None)
+    got = {}
+    by = {r["config"]["w.mode"]: r for r in expand(parse_spec(tomllib.loads(_law_spec(modes + ["interrupt"])),
+                                                              source="thread"))}
+    threads = [threading.Thread(target=lambda m=m: got.__setitem__(m, run_one(by[m], False, False, 1)["row"]))
+               for m in ("spin", "interrupt", "ok")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert got["spin"]["error"] == "TimeoutError: timed out after 1 s (--timeout)", got["spin"]
+    assert "KeyboardInterrupt() raised by controller 'w'" in got["interrupt"]["error"]
+    assert got["ok"]["status"] == "ok"
+
+
+def test_run_rows_and_check_return_a_dead_workers_run_as_failed(laws):
+    """What `wmr-sim check` runs on: a run whose worker process died is a failed row naming the cause, so
+    its check fails (exit 1); it is never an internal error or a pass."""
+    from wmr_sim.sweep import expand, parse_spec
+    from wmr_sim.sweep.runner import run_rows
+    import tomllib
+    runs = expand(parse_spec(tomllib.loads(_law_spec(["ok", "osexit", "kill"])), source="rows"))
+    rows = run_rows(runs, "local", 2, timeout=30)
+    assert list(rows) == [r["run_id"] for r in runs]
+    by = {r["w.mode"]: r for r in rows.values()}
+    assert by["ok"]["status"] == "ok"
+    for m in ("osexit", "kill"):
+        assert by[m]["status"] == "failed" and EXPECTED[m][1] in by[m]["error"], by[m]
+    (laws / "gate.toml").write_text(
+        '[controllers]\nw = "sweeplaws:Law"\n'
+        '[check.fine]\ncontroller = "w"\nplant.kind = "linear"\nsetpoint = { t0 = 0.1, duration = 0.5 }\n'
+        'expect.final_error_rad = { max = 10.0 }\n'
+        '[check.dies]\ncontroller = "w"\nw.mode = "osexit"\nplant.kind = "linear"\n'
+        'setpoint = { t0 = 0.1, duration = 0.5 }\nexpect.final_error_rad = { max = 10.0 }\n')
+    r = subprocess.run([sys.executable, "-m", "experiments.cli", "check", "gate.toml", "--executor", "local",
+                        "--workers", "2"], cwd=laws, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1, (r.stdout, r.stderr)
+    assert "PASS fine" in r.stdout and "FAIL dies" in r.stdout and "worker process died" in r.stdout, r.stdout
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_the_time_limit_is_checked_and_the_command_line_overrides_the_spec(laws):
+    from wmr_sim.errors import ConfigError
+    (laws / "x.toml").write_text(_law_spec(["ok"]))
+    for bad in ("0", "-1", "nan", "inf", "1e9"):
+        r = subprocess.run([sys.executable, "-m", "experiments.cli", "sweep", "x.toml", "--timeout", bad, "--out",
+                            "never"], cwd=laws, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "--timeout" in r.stderr and r.stderr.count("\n") == 1, (bad, r.stderr)
+    assert not (laws / "never").exists()
+    for bad in ("0", "-2.0", "true", '"5"'):
+        with pytest.raises(ConfigError, match=r"\[sweep\] timeout"):
+            load_spec(_write(laws, _law_spec(["ok"], extra=f"timeout = {bad}")))
+    spec = _write(laws, _law_spec(["ok", "sleep"], extra="timeout = 1"))
+    assert load_spec(spec).timeout == 1.0
+    res = run_sweep(spec, laws / "a", executor="local", workers=1, show_progress=False)
+    assert "timed out after 1 s" in _by_mode(laws / "a")["sleep"]["error"] and res.timeout == 1.0
+    res = run_sweep(spec, laws / "b", executor="local", workers=1, timeout=1.5, show_progress=False)
+    assert "timed out after 1.5 s" in _by_mode(laws / "b")["sleep"]["error"] and res.timeout == 1.5
+
+
+# -- drawn values meet their keys' limits -----------------------------------------------------------------
+@pytest.mark.parametrize("random, words", [
+    # measured before: runs of 4013 s and a 63-bit PWM were drawn, run and stored as ok
+    ("setpoint.duration = { normal = [3000.0, 1000.0] }", ["[random] setpoint.duration: draw", "normal",
+                                                           "(0, 3600] s"]),
+    ("driver.pwm_bits = { randint = [0, 63] }", ["[random] driver.pwm_bits: draw", "randint [0, 63]", "[0, 16]"]),
+    ("motor.R = { uniform = [0.5, 2.0], relative = true }", ["[random] motor.R: draw", "x nominal"]),
+])
+def test_values_drawn_at_random_meet_their_keys_limits(tmp_path, random, words):
+    from wmr_sim.errors import ConfigError
+    text = (f'[sweep]\nname = "draws"\n[base]\nsetpoint = {{ t0 = 0.1, duration = 1.0 }}\n'
+            f'[random]\nsamples = 50\n{random}\n')
+    if "setpoint.duration" in random:
+        text = text.replace(", duration = 1.0", "")
+    if "motor.R" in random:
+        text = text.replace("[random]", "[base.motor]\nR = 600.0\n[random]")     # x2 leaves the key's range
+    with pytest.raises(ConfigError) as e:
+        load_spec(_write(tmp_path, text))
+    msg = str(e.value)
+    assert all(w in msg for w in words), msg
+    assert "\n" not in msg
+
+
+def test_a_worker_process_that_ends_idle_is_replaced_without_failing_a_run(tmp_path):
+    """A worker process waits IDLE_EXIT_S for a batch (a joined dask cluster keeps none between sweeps), then
+    says so and ends; the next batch starts another, and no run is blamed for it."""
+    from wmr_sim.sweep import expand, parse_spec
+    from wmr_sim.sweep.worker import Child
+    runs = expand(parse_spec({"sweep": {"name": "idle"}, "base": {"plant": {"kind": "linear"},
+                                                                   "setpoint": {"t0": 0.1, "duration": 0.3}},
+                              "grid": {"controller": ["pid", "gpc"]}}, source="idle"))
+    child = Child(idle_exit_s=0.5)
+    try:
+        first = child.run_batch(runs, False, False, None)
+        pid = child.proc.pid
+        child.proc.wait(timeout=60)                 # it ends by itself, idle
+        second = child.run_batch(runs, False, False, None)
+        assert child.proc.pid != pid and child.deaths == 0
+    finally:
+        child.close()
+    assert [r["row"]["status"] for r in first + second] == ["ok"] * 4

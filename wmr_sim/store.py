@@ -2,7 +2,9 @@
 
 Layout of a sweep's output folder::
 
-    DIR/manifest.json         provenance: spec, package versions, git commit, model file hashes, counts
+    DIR/manifest.json         provenance: spec, package versions, git commit, model file hashes, counts,
+                              and the history of the sessions that wrote here
+    DIR/sweep.lock            held (fcntl.flock) by the one sweep writing here; names its PID and start
     DIR/spec.toml             the spec as given
     DIR/runs.parquet          one row per run: run_id, status, error, configuration, metrics
     DIR/parts/*.parquet       rows written while the sweep runs (merged into runs.parquet at the end)
@@ -14,15 +16,24 @@ place with :func:`os.replace`, so a killed sweep never leaves a half-written
 file: a file is there complete or not at all. Rows reach disk in part files
 as batches finish; :meth:`ResultStore.consolidate` merges them (deduplicated
 by ``run_id``, the last write winning) into ``runs.parquet`` and removes them.
+
+One writer at a time: a sweep holds :class:`FolderLock` on its folder for as
+long as it runs, and a second one is refused naming the holder. What a folder
+holds is checked before it is trusted: a part file must have a row schema a
+session of this folder wrote (:func:`schema_digest`), every row a run id, and
+a stored trace must load with the run's arrays and length (:func:`check_trace`).
 """
 from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import hashlib
 import io
 import json
 import math
 import os
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -32,7 +43,8 @@ import numpy as np
 
 from .errors import StoreError
 
-__all__ = ["jsonable", "check_writable", "check_folder", "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
+__all__ = ["jsonable", "check_writable", "check_folder", "check_path", "FolderLock", "schema_digest", "check_trace",
+           "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
            "trace_to_npz_bytes", "read_trace", "ResultStore", "StoreError", "TRACE_ARRAYS"]
 
 #: Trace arrays written to each run's .npz (plus ``meta_json``, a JSON string, and ``body_names``).
@@ -112,6 +124,179 @@ def check_folder(folder: str | os.PathLike) -> Path:
     except OSError as exc:
         raise StoreError(f"{d}: cannot write there: {exc.strerror or exc}") from None
     return d
+
+
+#: Bytes of one path component and of a whole path at most (Linux's NAME_MAX and PATH_MAX - 1).
+NAME_MAX = 255
+PATH_MAX = 4095
+
+
+def _short(text: str, n: int = 60) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def check_path(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a Path, or :class:`StoreError` when no file system could hold it: a NUL character, a
+    component over :data:`NAME_MAX` bytes, the whole over :data:`PATH_MAX` bytes (checked before any work)."""
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if "\0" in text:
+        shown = _short(text.replace("\0", "\\0"))
+        raise StoreError(f"{what} {shown}: expected a path without NUL characters, got one with a NUL")
+    if not text:
+        raise StoreError(f"{what}: expected a path, got an empty one")
+    try:
+        size = len(os.fsencode(text))
+    except UnicodeEncodeError:
+        raise StoreError(f"{what} {_short(text.encode('utf-8', 'replace').decode())}: expected a path this "
+                         f"system's encoding can write, got characters it cannot") from None
+    if size > PATH_MAX:
+        raise StoreError(f"{what} {_short(text)}: expected a path of at most {PATH_MAX} bytes (the system's "
+                         f"limit), got {size}")
+    p = Path(text)
+    for part in p.parts:
+        n = len(os.fsencode(part))
+        if n > NAME_MAX:
+            raise StoreError(f"{what} {_short(text)}: expected names of at most {NAME_MAX} bytes (the file "
+                             f"system's limit), got a name of {n} bytes ({_short(part, 24)!r})")
+    return p
+
+
+try:
+    import fcntl
+except ImportError:         # not POSIX
+    fcntl = None
+
+
+class FolderLock:
+    """An exclusive lock on a result folder for one writer: ``fcntl.flock`` on ``DIR/sweep.lock``, held from
+    :meth:`acquire` to :meth:`release` (the kernel drops it when the process dies, however it dies).
+
+    The holder writes its PID, host, start time and command into the file; a second writer is refused
+    (:class:`StoreError`) naming them. The file stays in the folder (removing it would let two writers lock
+    two files), except when the holder wrote nothing else there (:meth:`release` with ``tidy``): then the
+    file and the folders made for it go.
+    """
+
+    NAME = "sweep.lock"
+
+    def __init__(self, folder: str | os.PathLike, what: str = "--out"):
+        self.folder = Path(folder)
+        self.path = self.folder / self.NAME
+        self.what = what
+        self.fd = None
+        self._made: list[Path] = []
+        self._made_file = False
+
+    def acquire(self, info: dict) -> "FolderLock":
+        missing = []
+        d = self.folder
+        while not d.exists() and d != d.parent:
+            missing.append(d)
+            d = d.parent
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise StoreError(f"{self.what} {self.folder}: cannot write there: {exc.strerror or exc}") from None
+        self._made = [m for m in missing if m.is_dir()]
+        for _ in range(20):
+            existed = self.path.exists()
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666 & ~_UMASK)
+            except FileNotFoundError:          # the folder went away (a writer tidied it): make it again
+                self.folder.mkdir(parents=True, exist_ok=True)
+                continue
+            except OSError as exc:
+                raise StoreError(f"{self.what} {self.folder}: cannot write there: {exc.strerror or exc}") from None
+            try:
+                _lock(fd)
+            except BlockingIOError:
+                holder = _holder(fd)
+                os.close(fd)
+                self._untidy()
+                raise StoreError(f"{self.what} {self.folder}: another sweep is writing there ({holder}); expected a "
+                                 f"folder no other sweep holds: let it finish, or choose another --out") from None
+            except OSError as exc:
+                os.close(fd)
+                self._untidy()
+                raise StoreError(f"{self.what} {self.folder}: cannot lock {self.NAME} "
+                                 f"({exc.strerror or exc}); expected a local file system") from None
+            try:                # the file locked is still the one at the path (not removed by a tidy release)
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:
+                os.close(fd)
+                continue
+            self.fd = fd
+            self._made_file = not existed
+            text = json.dumps({"pid": os.getpid(), "host": socket.gethostname(), **info}) + "\n"
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, text.encode(), 0)
+            return self
+        raise StoreError(f"{self.what} {self.folder}: cannot lock {self.NAME}: it keeps being replaced")
+
+    def _untidy(self):
+        # refused: the folders this call made for the lock file go (only if still empty)
+        for d in self._made:
+            with contextlib.suppress(OSError):
+                d.rmdir()
+
+    def release(self, tidy: bool = False) -> None:
+        """Drop the lock. ``tidy``: nothing else was written, so the lock file (if this lock made it) and the
+        folders made for it are removed (while still held: a writer that opened the old file sees it gone)."""
+        if self.fd is None:
+            return
+        fd, self.fd = self.fd, None
+        try:
+            if tidy and self._made_file:
+                with contextlib.suppress(OSError):
+                    os.unlink(self.path)
+                for d in self._made:
+                    with contextlib.suppress(OSError):
+                        d.rmdir()
+            else:
+                with contextlib.suppress(OSError):
+                    os.ftruncate(fd, 0)         # no holder
+        finally:
+            os.close(fd)                        # closing drops the lock
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
+def _lock(fd: int) -> None:
+    """Lock ``fd`` exclusively without waiting; BlockingIOError when another holds it."""
+    if fcntl is not None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return
+    import msvcrt
+    try:
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+    except OSError as exc:
+        if exc.errno in (errno.EACCES, errno.EDEADLK):
+            raise BlockingIOError(*exc.args) from None
+        raise
+
+
+def _holder(fd: int) -> str:
+    """The holder's record from its lock file (it writes it right after locking: wait a moment for it)."""
+    for _ in range(50):
+        try:
+            info = json.loads(os.pread(fd, 8192, 0).decode("utf-8", "replace") or "null")
+        except (OSError, ValueError):
+            info = None
+        if isinstance(info, dict):
+            cmd = " ".join(str(info.get("command", "")).split())
+            return (f"PID {info.get('pid')} on {info.get('host')}, started {info.get('started')}"
+                    + (f": {_short(cmd, 100)}" if cmd else ""))
+        time.sleep(0.01)
+    return "a process that has not yet written its PID in the lock file"
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes, durable: bool = False) -> None:
@@ -195,6 +380,38 @@ def trace_to_npz_bytes(trace, compress: bool = False) -> bytes:
     return buf.getvalue()
 
 
+#: Arrays every stored trace has (the others depend on the plant and the run).
+TRACE_REQUIRED = ("t", "ref", "y", "u", "meta_json")
+
+
+def check_trace(path: str | os.PathLike, run_id: str, samples: int) -> str | None:
+    """Why the trace file at ``path`` is not run ``run_id``'s trace of ``samples`` samples (None: it is):
+    it must load without pickle as .npz, hold :data:`TRACE_REQUIRED` with ``samples`` rows each, and name
+    the run in its metadata."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in TRACE_REQUIRED if k not in z.files]
+            if missing:
+                return f"lacks the arrays {missing}"
+            for k in TRACE_REQUIRED[:-1]:
+                a = z[k]
+                if a.ndim < 1 or a.shape[0] != samples:
+                    return f"its {k!r} holds {a.shape[0] if a.ndim else 0} samples, expected {samples}"
+            meta = json.loads(str(z["meta_json"]))
+    except FileNotFoundError:
+        return "is missing"
+    except Exception as exc:  # noqa: BLE001 - zipfile, numpy and json raise many kinds on a damaged file
+        return f"is not a readable trace archive ({type(exc).__name__})"
+    if not isinstance(meta, dict) or meta.get("run_id") != run_id:
+        return f"is the trace of run {meta.get('run_id') if isinstance(meta, dict) else None!r}"
+    return None
+
+
+def schema_digest(schema) -> str:
+    """SHA-256 of a pyarrow schema's fields (names, types; no metadata): how part files are recognised."""
+    return hashlib.sha256(schema.remove_metadata().to_string().encode()).hexdigest()
+
+
 def read_trace(path: str | os.PathLike) -> dict:
     """Load a stored trace: a dict of arrays plus ``meta`` (dict)."""
     try:
@@ -220,15 +437,21 @@ class ResultStore:
 
     RUNS = "runs.parquet"
 
-    def __init__(self, root: str | os.PathLike, schema=None):
+    def __init__(self, root: str | os.PathLike, schema=None, part_schemas=None):
         self.root = Path(root)
         self.parts = self.root / "parts"
         self.traces = self.root / "traces"
         self.schema = schema
+        #: Digests (:func:`schema_digest`) a part file's schema may have (None: any): the schemas of the
+        #: sessions that wrote into this folder; a part file with another is foreign, refused before a merge.
+        self.part_schemas = None if part_schemas is None else set(part_schemas)
+        if self.part_schemas is not None and schema is not None:
+            self.part_schemas.add(schema_digest(schema))
         self._rows: list[dict] = []
         self._nparts = 0
         self._last_flush = -math.inf           # the first batch's rows go to disk at once
-        self._session = f"{os.getpid()}-{time.time_ns()}"
+        # Part files sort in the order they were written, across sessions (the last write of a run wins).
+        self._session = f"{time.time_ns():020d}-{os.getpid()}"
         # Folders are created by the first write (atomic_path), so a sweep that fails to start leaves nothing.
 
     # -- reading ---------------------------------------------------------------------------------
@@ -243,15 +466,42 @@ class ResultStore:
         files = ([self.root / self.RUNS] if (self.root / self.RUNS).is_file() else []) + self._part_files()
         for f in files:
             try:
-                tables.append(pq.read_table(f))
+                t = pq.read_table(f)
             except Exception as exc:  # pyarrow raises ArrowInvalid and OSError subclasses
                 raise StoreError(f"{f}: not a readable Parquet file ({' '.join(str(exc).split())}); "
                                  f"remove it to rerun its runs with --resume") from None
+            self._check_rows(f, t)
+            tables.append(t)
         if not tables:
             return pa.table({"run_id": pa.array([], pa.string()), "status": pa.array([], pa.string())}) \
                 if self.schema is None else self.schema.empty_table()
         t = pa.concat_tables(tables, promote_options="permissive") if len(tables) > 1 else tables[0]
         return _dedupe_last(t)
+
+    def _check_rows(self, f: Path, t) -> None:
+        """A file's rows are this sweep's: a part file has a schema of this folder's sessions; every file
+        has string run_id and status columns, a run id in each row, and statuses ok or failed."""
+        import pyarrow as pa
+        fix = f"expected only the files wmr-sim writes there; move it out of {f.parent}"
+        if f.parent == self.parts and self.part_schemas is not None and schema_digest(t.schema) not in self.part_schemas:
+            theirs = set(t.schema.names)
+            ours = set(self.schema.names) if self.schema is not None else set()
+            extra, missing = sorted(theirs - ours), len(ours - theirs)
+            how = "; ".join(([f"columns the sweep does not have: {extra[:4]}"] if extra else [])
+                            + ([f"{missing} of the sweep's columns missing"] if missing else [])) or "other types"
+            raise StoreError(f"{f}: not a part file of this sweep: its columns are not a row schema of this "
+                             f"folder's sessions ({how}); {fix}")
+        for col in ("run_id", "status"):
+            if col not in t.column_names or t.schema.field(col).type != pa.string():
+                raise StoreError(f"{f}: not a result file of a sweep: expected a string column {col!r}; {fix}")
+        bad = [i for i in t.column("run_id").to_pylist() if not i]
+        if bad:
+            raise StoreError(f"{f}: not a result file of a sweep: expected a run id in every row, got {bad[0]!r}; "
+                             f"{fix}")
+        status = set(t.column("status").to_pylist()) - {"ok", "failed"}
+        if status:
+            raise StoreError(f"{f}: not a result file of a sweep: expected statuses 'ok' or 'failed', got "
+                             f"{sorted(map(str, status))[:3]}; {fix}")
 
     def stored_ids(self) -> set[str]:
         """Ids of every run with a stored row (finished: ok or failed)."""

@@ -1,15 +1,23 @@
 """``wmr-sim sweep SPEC.toml``: batch experiments (grids, Monte-Carlo draws), local or dask, resumable."""
 from __future__ import annotations
 
+import signal
 import sys
+from pathlib import Path
 
 from wmr_sim.sweep import expand, format_summary, load_spec, run_sweep
+from wmr_sim.sweep.runner import SweepInterrupted
 
 __all__ = ["add_parser", "cmd_sweep"]
 
 
+def _signame(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
 def cmd_sweep(a) -> int:
-    """``wmr-sim sweep``: run a spec; exit 0 when every run is stored, 130 on Ctrl-C, 1 if runs were lost."""
+    """``wmr-sim sweep``: run a spec. Exit 0 when every run is stored (failed runs included), 1 when runs failed
+    because their worker process died, 130 on Ctrl-C, 143 on SIGTERM (128 + the signal)."""
     spec = load_spec(a.spec, robot=a.robot)
     if a.dry_run:
         runs = expand(spec)
@@ -24,20 +32,29 @@ def cmd_sweep(a) -> int:
     if a.retry_failed and not a.resume:
         from wmr_sim.errors import ConfigError
         raise ConfigError("--retry-failed: only with --resume (it reruns the failed runs of a stored sweep)")
-    res = run_sweep(spec, a.out, executor=a.executor, workers=a.workers, resume=a.resume,
-                    retry_failed=a.retry_failed, show_progress=not a.quiet)
+    out = a.out if a.out is not None else Path("out") / "sweeps" / spec.name
+    try:
+        res = run_sweep(spec, out, executor=a.executor, workers=a.workers, resume=a.resume,
+                        retry_failed=a.retry_failed, show_progress=not a.quiet, timeout=a.timeout)
+    except SweepInterrupted as e:
+        print(f"wmr-sim: sweep interrupted by a second {_signame(e.signum)} and stopped at once; every finished "
+              f"run is stored: rerun with --resume --out {out} to finish it", file=sys.stderr)
+        return 128 + e.signum
     print(f"sweep {spec.name}: {res.total} runs; {res.skipped} already stored, {res.ran} run now "
           f"({res.ok} ok, {res.failed} failed) in {res.elapsed_s:.1f} s"
-          + (f", {res.rate_per_min:.0f} runs/min" if res.ran else "") + f" on {res.executor}")
+          + (f", {res.rate_per_min:.0f} runs/min" if res.ran else "") + f" on {res.executor}"
+          + (f"; {res.bad_traces} stored trace(s) did not load as their run's and were rerun" if res.bad_traces
+             else ""))
     print(format_summary(res.summary))
     print(f"results: {res.out}/runs.parquet, traces in {res.out}/traces/, summary in {res.out}/summary.md")
     if res.interrupted:
-        print(f"wmr-sim: sweep interrupted; every finished run is stored: rerun with --resume --out {res.out} "
-              f"to finish it", file=sys.stderr)
-        return 130
+        print(f"wmr-sim: sweep interrupted ({_signame(res.signal or signal.SIGINT)}); every finished run is "
+              f"stored: rerun with --resume --out {res.out} to finish it", file=sys.stderr)
+        return 128 + (res.signal or signal.SIGINT)
     if res.lost:
-        print(f"wmr-sim: error: {res.lost} run(s) lost with their worker ({res.errors[0]}); rerun with "
-              f"--resume --out {res.out}", file=sys.stderr)
+        print(f"wmr-sim: error: {res.lost} run(s) failed because their worker process died or the executor lost "
+              f"them ({res.errors[0]}); they are stored as failed: rerun them with --resume --retry-failed "
+              f"--out {res.out}", file=sys.stderr)
         return 1
     return 0
 
@@ -57,6 +74,9 @@ def add_parser(sub) -> None:
     s.add_argument("--out", default=None, metavar="DIR", help="result folder (default out/sweeps/<name>)")
     s.add_argument("--resume", action="store_true", help="skip the runs already stored in --out")
     s.add_argument("--retry-failed", action="store_true", help="with --resume: run the stored failed runs again")
+    s.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of each run in seconds (overrides [sweep] timeout); a run past it "
+                        "fails and the others go on")
     s.add_argument("--dry-run", action="store_true", help="validate the spec and list its runs; run nothing")
     s.add_argument("--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_sweep, dry_run_show=10)

@@ -1,10 +1,10 @@
-"""Running a sweep: executors (local processes, dask), the result store, resume, Ctrl-C, the summary.
+"""Running a sweep: executors (local processes, dask), the result store, resume, signals, the summary.
 
 Executors
 ---------
 ``local`` (default)
-    A :class:`concurrent.futures.ProcessPoolExecutor` of ``--workers`` spawned
-    processes; no server.
+    ``--workers`` worker processes (:class:`~wmr_sim.sweep.worker.Child`), each fed by a thread of this
+    process; no server.
 ``dask``
     A :class:`distributed.LocalCluster` on 127.0.0.1 (no dashboard), one
     single-threaded worker process per ``--workers``.
@@ -13,12 +13,19 @@ Executors
 ``inline``
     Runs in this process, one batch after the other (debugging, profiling).
 
+On ``local`` and both dask executors a batch runs in a worker process of its own (on dask, one started by
+the dask worker's thread), which reports each run as it finishes: a run whose code ends that process
+(``os._exit``, a signal) or passes its time limit fails alone, with the cause, and the process is
+replaced. A worker process ignores SIGINT and SIGTERM and dies with the process that started it.
+
 The runs are grouped by model variant and cut into batches (one task each);
-at most two batches per worker are in flight, so a Ctrl-C stops submitting,
-lets the running batches finish and stores them (a second Ctrl-C stops at
-once). Every executor runs the same function on the same batches of the same
-configurations, and a run does not depend on the history of its worker
-process, so results are bit-identical across executors.
+at most two batches per worker are in flight, so a Ctrl-C or SIGTERM stops
+submitting, lets the running batches finish and stores them (a second one
+stops at once). One sweep at a time writes a folder (:class:`~wmr_sim.store.FolderLock`);
+``--resume`` trusts only what this sweep wrote there. Every executor runs the
+same function on the same batches of the same configurations, and a run does
+not depend on the history of its worker process, so results are bit-identical
+across executors.
 """
 from __future__ import annotations
 
@@ -29,10 +36,10 @@ import importlib.metadata
 import json
 import logging
 import math
-import multiprocessing as mp
 import os
 import platform
 import re
+import shlex
 import signal
 import socket
 import subprocess
@@ -46,14 +53,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError, ExecutorError
+from ..errors import ConfigError, ExecutorError, StoreError
 from ..progress import progress
-from ..store import ResultStore, atomic_write_text, write_json
-from .spec import Spec, expand, load_spec
-from .worker import METRIC_NAMES, NONDETERMINISTIC, WHEEL_METRICS, plant_key, run_batch, worker_init
+from ..store import FolderLock, ResultStore, atomic_write_text, check_path, check_trace, schema_digest, write_json
+from .spec import Spec, check_timeout, expand, load_spec
+from .worker import (METRIC_NAMES, NONDETERMINISTIC, WHEEL_METRICS, Child, WorkerStartError, failed_result,
+                     plant_key, run_batch, run_batch_isolated)
 
-__all__ = ["run_sweep", "SweepResult", "ExecutorError", "make_batches", "row_schema", "summarise",
-           "format_summary", "provenance", "parse_executor", "NONDETERMINISTIC"]
+__all__ = ["run_sweep", "run_rows", "SweepResult", "SweepInterrupted", "ExecutorError", "make_batches", "row_schema",
+           "summarise", "format_summary", "provenance", "parse_executor", "NONDETERMINISTIC"]
 
 log = logging.getLogger(__name__)
 
@@ -78,28 +86,6 @@ def parse_executor(text: str) -> tuple[str, str | None]:
 
 
 @contextlib.contextmanager
-def _sigint_held():
-    """Spawn local workers with SIGINT blocked: a process inherits the mask of the thread that starts it,
-    so a Ctrl-C that reaches a worker before its initializer runs cannot kill it (worker_init ignores
-    SIGINT, which discards a pending one, then unblocks it). The parent's handler stays in place: a
-    Ctrl-C meanwhile is handled by it, at once or when this block ends, never lost. (Ignoring SIGINT in
-    the parent instead lost a Ctrl-C sent while a worker was being spawned: that sweep ran to its end
-    and exited 0.) Where signals cannot be blocked, SIGINT is ignored while the workers are spawned."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    if not hasattr(signal, "pthread_sigmask"):
-        with _sigint_ignored():
-            yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-@contextlib.contextmanager
 def _sigint_ignored():
     """Ignore SIGINT while worker processes are spawned, process-wide: they inherit the ignore whichever thread
     spawns them (a dask LocalCluster spawns from threads of its own). A Ctrl-C meanwhile is lost."""
@@ -114,14 +100,18 @@ def _sigint_ignored():
 
 
 class _Inline:
+    """This process, one batch after the other; what the runs print goes to stderr (stdout stays the
+    command's). Code that ends the process (``os._exit``) ends the command: use ``local`` for outside code."""
+
     label = "inline"
     workers = 1
 
-    def submit(self, fn, *args):
+    def submit_batch(self, runs, traces, compress, timeout):
         f = cf.Future()
         try:
-            f.set_result(fn(*args))
-        except BaseException as exc:  # noqa: BLE001 - handed back like a pool would
+            with contextlib.redirect_stdout(sys.stderr):
+                f.set_result(run_batch(runs, traces, compress, timeout))
+        except BaseException as exc:  # noqa: BLE001 - handed back like a pool would (a Ctrl-C included)
             f.set_exception(exc)
         return f
 
@@ -129,29 +119,59 @@ class _Inline:
         pass
 
 
+def _pool_thread_init() -> None:
+    # SIGINT and SIGTERM go to the main thread (its handlers), and the worker processes this thread starts
+    # inherit them blocked until they ignore them (worker.child_main).
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 class _Local:
+    """``workers`` worker processes (:class:`~wmr_sim.sweep.worker.Child`), each driven by a thread of this
+    process: a batch goes to a free thread, which sends it to its process and collects each run as it
+    finishes. A process that dies fails the run it was running and is replaced; the others go on."""
+
     def __init__(self, workers: int):
         self.workers = workers
         self.label = f"local ({workers} process{'es' if workers > 1 else ''})"
-        self.pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                           initializer=worker_init)
+        self._tls = threading.local()
+        self._children: list[Child] = []
+        self._lock = threading.Lock()
+        self.pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="wmr-sim-worker",
+                                          initializer=_pool_thread_init)
 
-    def submit(self, fn, *args):
-        # A submit can spawn a worker: it must start with SIGINT held back, or a Ctrl-C that arrives
-        # before worker_init runs kills it and every batch in flight is lost (the parent handles
-        # Ctrl-C and lets running batches finish).
-        with _sigint_held():
-            return self.pool.submit(fn, *args)
+    def _child(self) -> Child:
+        c = getattr(self._tls, "child", None)
+        if c is None:
+            c = self._tls.child = Child()
+            with self._lock:
+                self._children.append(c)
+        return c
+
+    def _run(self, runs, traces, compress, timeout):
+        return self._child().run_batch(runs, traces, compress, timeout)
+
+    def submit_batch(self, runs, traces, compress, timeout):
+        return self.pool.submit(self._run, runs, traces, compress, timeout)
+
+    @property
+    def deaths(self) -> int:
+        return sum(c.deaths for c in self._children)
+
+    def pids(self) -> list[int]:
+        return [c.proc.pid for c in list(self._children) if c.proc is not None]
 
     def close(self, abort: bool = False):
-        if abort:
-            procs = list((getattr(self.pool, "_processes", None) or {}).values())
-            self.pool.shutdown(wait=False, cancel_futures=True)
-            for p in procs:          # our own worker processes, by their handles
-                with contextlib.suppress(Exception):
-                    p.terminate()
+        with self._lock:
+            children = list(self._children)
+        if abort:           # batches may be running: kill their processes, their threads then end
+            for c in children:
+                c.close(abort=True)
+            self.pool.shutdown(wait=True, cancel_futures=True)
         else:
             self.pool.shutdown(wait=True)
+            for c in children:
+                c.close()
 
 
 def _dask_imports():
@@ -211,8 +231,10 @@ class _Dask:
             self.label = f"dask scheduler {address} ({self.workers} worker thread{'s' if self.workers > 1 else ''})"
         self.ex = self.client.get_executor(pure=False)
 
-    def submit(self, fn, *args):
-        return self.ex.submit(fn, *args)
+    def submit_batch(self, runs, traces, compress, timeout):
+        # Each dask worker runs the batch in a worker process of its own (worker.run_batch_isolated), so
+        # a run's code that ends its process or passes its limit fails that run and the dask worker lives.
+        return self.ex.submit(run_batch_isolated, runs, traces, compress, timeout)
 
     def close(self, abort: bool = False):
         with contextlib.suppress(Exception):
@@ -246,10 +268,7 @@ def _accepts_n_workers(client) -> bool:
 
 def make_executor(executor: str, workers: int | None):
     kind, address = parse_executor(executor)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-                                or workers > WORKERS_MAX):
-        raise ConfigError(f"--workers: expected an integer in [1, {WORKERS_MAX}] (each worker is a process of "
-                          f"about 150 MB; this machine has {os.cpu_count()} CPUs), got {workers!r}")
+    _check_workers(workers)
     if kind == "inline":
         return _Inline()
     if kind == "local":
@@ -431,9 +450,21 @@ def _write_summary(out: Path, summary: list[dict], text: str) -> None:
 
 
 # -- the sweep --------------------------------------------------------------------------------------
+class SweepInterrupted(KeyboardInterrupt):
+    """A second SIGINT or SIGTERM: the sweep stopped at once (its finished runs are stored). ``signum`` is the
+    first signal's, so the exit status is 128 + it (130 for Ctrl-C, 143 for SIGTERM)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
 @dataclass
 class SweepResult:
-    """What a sweep did. ``lost`` runs were in batches whose worker died: rerun them with ``--resume``."""
+    """What a sweep did. ``lost`` runs failed because their worker process died (or the executor lost their
+    batch): they are stored as failed with the cause; ``--resume --retry-failed`` runs them again.
+    ``signal`` is the signal that interrupted it (SIGINT or SIGTERM), ``bad_traces`` the stored traces that
+    did not load as their run's and were rerun."""
 
     out: Path
     total: int
@@ -443,6 +474,9 @@ class SweepResult:
     failed: int = 0
     lost: int = 0
     interrupted: bool = False
+    signal: int | None = None
+    bad_traces: int = 0
+    timeout: float | None = None
     elapsed_s: float = 0.0
     executor: str = ""
     summary: list = field(default_factory=list)
@@ -456,10 +490,63 @@ class SweepResult:
         return 60.0 * self.ran / self.elapsed_s if self.elapsed_s > 0 else math.nan
 
 
+def _read_manifest(path: Path) -> dict:
+    """The folder's manifest ({} when there is none); StoreError when the file is not one."""
+    if not path.is_file():
+        return {}
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise StoreError(f"{path}: not a sweep manifest ({type(exc).__name__}); expected the JSON file wmr-sim "
+                         f"writes; move it away or choose another --out") from None
+    if not isinstance(m, dict) or not isinstance(m.get("sessions", []), list):
+        raise StoreError(f"{path}: not a sweep manifest (expected a JSON object with a 'sessions' list); move it "
+                         f"away or choose another --out")
+    return m
+
+
+def _made_by(m: dict) -> str:
+    if not m:
+        return "a sweep without a manifest"
+    return (f"spec {m.get('name')!r} from {m.get('spec_file')}, sha256 {str(m.get('spec_sha256'))[:12]}")
+
+
+def _runs_digest(ids) -> str:
+    return hashlib.sha256("\n".join(sorted(ids)).encode()).hexdigest()
+
+
+def _samples(cfg: dict, cache: dict) -> int:
+    """Samples of a run's trace: the length of its reference, built once per set point (the keys it reads,
+    as run.definition.check_run counts them)."""
+    from ..run import RunDef
+    key = tuple(sorted((k, json.dumps(v, sort_keys=True)) for k, v in cfg.items()
+                       if k.startswith(("setpoint.", "path.")) or k == "plant.mjcf"))
+    if key not in cache:
+        cache[key] = len(RunDef.from_keys({k: cfg[k] for k, _ in key}, checked=True).reference())
+    return cache[key]
+
+
+def _check_out(out) -> Path:
+    out = check_path(out, "--out")
+    try:
+        if out.exists() and not out.is_dir():
+            raise ConfigError(f"--out: expected a folder, got an existing file {out}")
+    except OSError as exc:
+        raise StoreError(f"--out {out}: cannot be used: {exc.strerror or exc}") from None
+    return out
+
+
+def _check_workers(workers) -> None:
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+                                or workers > WORKERS_MAX):
+        raise ConfigError(f"--workers: expected an integer in [1, {WORKERS_MAX}] (each worker is a process of "
+                          f"about 150 MB; this machine has {os.cpu_count()} CPUs), got {workers!r}")
+
+
 def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = None, *, executor: str = "local",
               workers: int | None = None, resume: bool = False, retry_failed: bool = False,
-              show_progress: bool | None = True,
-              batch_size: int | None = None, progress_file=None) -> SweepResult:
+              show_progress: bool | None = True, batch_size: int | None = None, progress_file=None,
+              timeout: float | None = None, command: str | None = None) -> SweepResult:
     """Run every run of ``spec`` not yet stored in ``out``; see the module docstring.
 
     Parameters
@@ -468,89 +555,163 @@ def run_sweep(spec: Spec | str | os.PathLike, out: str | os.PathLike | None = No
         A parsed spec or a TOML file.
     out : path, optional
         Result folder (default ``out/sweeps/<spec name>``). A folder that
-        already holds results needs ``resume=True``.
+        already holds results needs ``resume=True``; one that another sweep is
+        writing is refused (:class:`~wmr_sim.errors.StoreError`, naming its PID).
     executor : str
         ``"local"``, ``"dask"``, ``"dask://HOST:PORT"`` or ``"inline"``.
     workers : int, optional
         Worker processes (default: the number of CPUs); ignored for dask://.
     resume : bool
-        Skip the runs already stored (keyed by the hash of their configuration).
+        Skip the runs already stored (keyed by the hash of their configuration)
+        whose trace loads; refused when the folder holds runs of another spec.
     retry_failed : bool
         With ``resume``: run the stored failed runs again (their rows are replaced).
     show_progress : bool
         Progress bar on a terminal, a line per 10 % otherwise; False: silent.
     batch_size : int, optional
         Runs per task (default: the spec's, else automatic).
+    timeout : float, optional
+        Wall-clock limit of each run [s] (default: the spec's ``[sweep] timeout``, else none); a run past it
+        fails with "timed out after S s (--timeout)" and the others go on.
+    command : str, optional
+        The command recorded in the manifest and the lock file (default: this process's command line).
+
+    SIGINT and SIGTERM (in the main thread): the first stops submitting, lets the running batches finish and
+    stores them (``interrupted``, ``signal``); a second raises :class:`SweepInterrupted` at once. Whatever
+    ends the sweep, its worker processes end with it.
     """
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
-    kind, _ = parse_executor(executor)
-    out = Path(out) if out is not None else Path("out") / "sweeps" / spec.name
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out: expected a folder, got an existing file {out}")
+    parse_executor(executor)
+    _check_workers(workers)
+    timeout = check_timeout(timeout) if timeout is not None else spec.timeout
+    out = _check_out(out if out is not None else Path("out") / "sweeps" / spec.name)
     runs = expand(spec)
+    ids = {r["run_id"] for r in runs}
     schema = row_schema(spec)
-    store = ResultStore(out, schema=schema)
-    if store.has_results() and not resume:
-        raise ConfigError(f"--out {out}: already holds sweep results; pass --resume to continue that sweep "
-                          f"(finished runs are kept) or choose another --out")
-    if resume:
-        store.remove_stale_temporaries()
-    done = set()
-    if resume:
-        t = store.read_runs()
-        done = {r["run_id"] for r in t.select(["run_id", "status"]).to_pylist()
-                if not (retry_failed and r["status"] == "failed")} if t.num_rows else set()
-    todo = [r for r in runs if r["run_id"] not in done]
-    res = SweepResult(out=out, total=len(runs), skipped=len(runs) - len(todo), executor=executor)
-
-    t0 = res.t_start = time.perf_counter()
-    ex = make_executor(executor, workers) if todo else None   # fails before anything is written
-
-    manifest_path = out / "manifest.json"
-    manifest = {}
-    if resume and manifest_path.is_file():
-        with contextlib.suppress(OSError, ValueError):
-            manifest = json.loads(manifest_path.read_text())
-    spec_hash = hashlib.sha256(spec.text.encode()).hexdigest()
-    session = {"started": _now(), "executor": executor, "workers": workers, "resume": resume,
-               "spec_sha256": spec_hash, "to_run": len(todo), "skipped": res.skipped, "status": "running"}
-    manifest.update({"name": spec.name, "description": spec.description, "spec_file": spec.source,
-                     "spec_sha256": spec_hash, "runs_total": len(runs), "provenance": provenance()})
-    manifest.setdefault("sessions", []).append(session)
+    command = command if command is not None else shlex.join(sys.argv)
+    started = _now()
+    lock = FolderLock(out).acquire({"started": started, "command": command})
+    pending: list = []
     try:
+        with _stop_signals(pending):
+            return _sweep(spec, out, runs, ids, schema, pending, executor=executor, workers=workers, resume=resume,
+                          retry_failed=retry_failed, show_progress=show_progress, batch_size=batch_size,
+                          progress_file=progress_file, timeout=timeout, command=command, started=started)
+    except _Refused as r:               # refused before writing: the lock file goes unless it was there before
+        lock.release(tidy=True)
+        raise r.error from None
+    finally:
+        lock.release()
+
+
+class _Refused(Exception):
+    """A sweep that stopped before it wrote anything, with the reason (``error``)."""
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+def _sweep(spec, out, runs, ids, schema, pending, *, executor, workers, resume, retry_failed, show_progress,
+           batch_size, progress_file, timeout, command, started):
+    """The sweep, with ``out`` locked. Before anything is written, any failure is re-raised as _Refused
+    (the lock file and the folders made for it are tidied away)."""
+    try:
+        manifest_path = out / "manifest.json"
+        manifest = _read_manifest(manifest_path)
+        sessions = manifest.get("sessions", [])
+        store = ResultStore(out, schema=schema, part_schemas={s.get("row_schema_sha256") for s in sessions
+                                                              if isinstance(s, dict)} - {None})
+        if store.has_results() and not resume:
+            raise ConfigError(f"--out {out}: already holds sweep results; pass --resume to continue that sweep "
+                              f"(finished runs are kept) or choose another --out")
+        res = SweepResult(out=out, total=len(runs), executor=executor, timeout=timeout)
+        done: set = set()
+        bad: list = []
+        if resume:
+            store.remove_stale_temporaries()        # no other writer: the lock is held
+            t = store.read_runs()
+            stored = {r["run_id"]: r["status"] for r in t.select(["run_id", "status"]).to_pylist()}
+            foreign = set(stored) - ids
+            if foreign:
+                raise ConfigError(
+                    f"--out {out}: holds the runs of another spec ({_made_by(manifest)}): {len(foreign)} of its "
+                    f"{len(stored)} stored runs are not runs of {spec.source} (spec {spec.name!r}, sha256 "
+                    f"{hashlib.sha256(spec.text.encode()).hexdigest()[:12]}); expected the spec that made the "
+                    f"folder or one grown from it (more samples or grid values); choose another --out")
+            done = {i for i, st in stored.items() if not (retry_failed and st == "failed")}
+            if spec.traces:
+                cache: dict = {}
+                for r in runs:
+                    if stored.get(r["run_id"]) == "ok" and r["run_id"] in done:
+                        why = check_trace(store.trace_path(r["run_id"]), r["run_id"], _samples(r["config"], cache))
+                        if why is not None:
+                            bad.append((r["run_id"], why))
+                            done.discard(r["run_id"])
+        todo = [r for r in runs if r["run_id"] not in done]
+        res.skipped = len(runs) - len(todo)
+        res.bad_traces = len(bad)
+        res.t_start = time.perf_counter()
+        ex = make_executor(executor, workers) if todo else None   # fails before anything is written
+    except BaseException as exc:  # noqa: BLE001 - a refusal (or a Ctrl-C) before anything was written
+        raise _Refused(exc) from None
+
+    ended = session = None
+    try:
+        for s in sessions:              # the lock is ours: a session still 'running' was killed
+            if isinstance(s, dict) and s.get("status") == "running":
+                s["status"] = "killed"
+        spec_hash = hashlib.sha256(spec.text.encode()).hexdigest()
+        session = {"started": started, "command": command, "pid": os.getpid(), "host": socket.gethostname(),
+                   "executor": executor, "workers": workers, "timeout": timeout, "resume": resume,
+                   "retry_failed": retry_failed, "spec_file": spec.source, "spec_sha256": spec_hash,
+                   "runs_sha256": _runs_digest(ids), "row_schema_sha256": schema_digest(schema),
+                   "to_run": len(todo), "skipped": res.skipped, "bad_traces": len(bad), "status": "running"}
+        manifest.update({"name": spec.name, "description": spec.description, "spec_file": spec.source,
+                         "spec_sha256": spec_hash, "runs_total": len(runs), "runs_sha256": _runs_digest(ids),
+                         "provenance": provenance()})
+        manifest["sessions"] = sessions + [session]
         if spec.text:
             atomic_write_text(out / "spec.toml", spec.text)
         write_json(manifest_path, manifest)
-    except BaseException:
-        if ex is not None:
-            ex.close(abort=True)
-        raise
-
-    try:
+        for rid, _ in bad:              # rerun below; a failed rerun leaves no stale trace behind
+            with contextlib.suppress(OSError):
+                store.trace_path(rid).unlink()
         if ex is not None:
             res.executor = ex.label
             session["executor_label"] = ex.label
             _drive(ex, make_batches(todo, batch_size or spec.batch_size, ex.workers), spec, store, res,
-                   show_progress, progress_file, initial=res.skipped, total=len(runs))
+                   show_progress, progress_file, initial=res.skipped, total=len(runs), timeout=timeout,
+                   pending=pending, bad=bad)
+    except BaseException as exc:
+        ended = exc
+        raise
     finally:
         if ex is not None:
-            ex.close(abort=res.interrupted)
-        res.elapsed_s = time.perf_counter() - t0
-        table = store.consolidate()
-        ids = {r["run_id"] for r in runs}
-        res.summary = summarise(table, ids)
-        text = format_summary(res.summary)
-        _write_summary(out, res.summary, text)
-        stored = {r["run_id"]: r["status"] for r in table.select(["run_id", "status"]).to_pylist()}
-        session.update({"finished": _now(), "elapsed_s": res.elapsed_s, "ran": res.ran, "ok": res.ok,
-                        "failed": res.failed, "lost": res.lost,
-                        "status": "interrupted" if res.interrupted else ("incomplete" if res.lost else "complete")})
-        manifest.update({"runs_stored": sum(1 for i in ids if i in stored),
-                         "runs_ok": sum(1 for i in ids if stored.get(i) == "ok"),
-                         "runs_failed": sum(1 for i in ids if stored.get(i) == "failed"),
-                         "executor_label": res.executor})
-        write_json(manifest_path, manifest)
+            ex.close(abort=res.interrupted or ended is not None)
+        res.elapsed_s = time.perf_counter() - res.t_start
+        if session is not None:
+            # With an exception on its way (a second Ctrl-C, a full disk) the closing writes are attempted, and
+            # theirs are dropped in its favour; the part files already on disk are whole in any case.
+            with contextlib.suppress(*((Exception,) if ended is not None else ())):
+                table = store.consolidate()
+                res.summary = summarise(table, ids)
+                _write_summary(out, res.summary, format_summary(res.summary))
+                stored = {r["run_id"]: r["status"] for r in table.select(["run_id", "status"]).to_pylist()}
+                manifest.update({"runs_stored": sum(1 for i in ids if i in stored),
+                                 "runs_ok": sum(1 for i in ids if stored.get(i) == "ok"),
+                                 "runs_failed": sum(1 for i in ids if stored.get(i) == "failed"),
+                                 "executor_label": res.executor})
+            status = ("interrupted" if res.interrupted and (res.signal in (None, signal.SIGINT)) else
+                      "terminated" if res.interrupted else "error" if ended is not None else
+                      "incomplete" if res.lost else "complete")
+            session.update({"finished": _now(), "elapsed_s": res.elapsed_s, "ran": res.ran, "ok": res.ok,
+                            "failed": res.failed, "lost": res.lost, "status": status,
+                            **({"signal": signal.Signals(res.signal).name} if res.signal else {}),
+                            **({"error": f"{type(ended).__name__}: {' '.join(str(ended).split())}"[:300]}
+                               if ended is not None and not res.interrupted else {})})
+            with contextlib.suppress(*((Exception,) if ended is not None else ())):
+                write_json(out / "manifest.json", manifest)
     return res
 
 
@@ -559,46 +720,52 @@ def _now() -> str:
 
 
 @contextlib.contextmanager
-def _deferred_sigint(pending: list):
-    """First Ctrl-C only sets ``pending`` (acted on between batches, never in the middle of storing a
-    batch, where a run's trace could land without its row); a second one raises KeyboardInterrupt."""
+def _stop_signals(pending: list):
+    """SIGINT and SIGTERM: the first only appends to ``pending`` (acted on between batches, never in the middle
+    of storing a batch, where a run's trace could land without its row); a second raises
+    :class:`SweepInterrupted`. Only in the main thread (elsewhere Python gives no handlers)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def on_sigint(signum, frame):
+    def on_signal(signum, frame):
         pending.append(signum)
         if len(pending) > 1:
-            raise KeyboardInterrupt
+            raise SweepInterrupted(pending[0])
 
-    old = signal.signal(signal.SIGINT, on_sigint)
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
 
 
 def _drive(ex, batches, spec: Spec, store: ResultStore, res: SweepResult, show_progress, progress_file,
-           initial: int, total: int) -> None:
-    """Submit the batches (two per worker in flight), store the results as they come, handle Ctrl-C."""
+           initial: int, total: int, timeout, pending: list, bad: list) -> None:
+    """Submit the batches (two per worker in flight), store the results as they come, handle the signals."""
     queue = deque(batches)
     inflight: dict = {}
     window = 2 * max(ex.workers, 1)
-    pending: list = []
     with progress(total, f"sweep {spec.name}", file=progress_file, enabled=show_progress,
-                  initial=initial) as bar, _deferred_sigint(pending):
+                  initial=initial) as bar:
+        if bad:
+            bar.write(f"{len(bad)} stored trace(s) are not their run's (run {bad[0][0]}: {bad[0][1]}); "
+                      f"those runs run again")
         while queue or inflight:
             try:
                 if pending and not res.interrupted:
                     res.interrupted = True
+                    res.signal = pending[0]
                     queue.clear()
                     for f in [f for f in inflight if f.cancel()]:     # not started yet: drop, run nothing more
                         del inflight[f]
-                    bar.write(f"interrupted: finishing the {len(inflight)} running batch(es) and keeping every "
-                              f"finished run (Ctrl-C again to stop at once)")
+                    bar.write(f"interrupted ({signal.Signals(pending[0]).name}): finishing the {len(inflight)} "
+                              f"running batch(es) and keeping every finished run (Ctrl-C or SIGTERM again to "
+                              f"stop at once)")
                 while queue and len(inflight) < window and not res.interrupted:
                     b = queue.popleft()
-                    inflight[ex.submit(run_batch, b, spec.traces, spec.compress)] = b
+                    inflight[ex.submit_batch(b, spec.traces, spec.compress, timeout)] = b
                 if not inflight:
                     break
                 finished, _ = cf.wait(list(inflight), timeout=0.2, return_when=cf.FIRST_COMPLETED)
@@ -606,22 +773,31 @@ def _drive(ex, batches, spec: Spec, store: ResultStore, res: SweepResult, show_p
                     b = inflight.pop(f)
                     _collect(f, b, store, res, bar)
                 store.maybe_flush()
-            except KeyboardInterrupt:        # second Ctrl-C (or one outside the main thread): stop now
+            except KeyboardInterrupt:        # a second signal (or a Ctrl-C outside the main thread): stop now
                 res.interrupted = True
+                if res.signal is None:
+                    res.signal = pending[0] if pending else signal.SIGINT
                 for f in inflight:
                     f.cancel()
                 raise
 
 
-def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
+def _results(f, batch) -> list[dict]:
+    """A finished batch's results; a batch the executor lost (a dask worker killed again and again, a lost
+    scheduler) comes back as failed runs naming the cause (``lost``). A worker process that cannot start
+    (the environment, not a run) and a Ctrl-C in this process go through."""
     try:
-        results = f.result()
-    except (cf.CancelledError, Exception) as exc:  # the worker died or the task could not run
-        res.lost += len(batch)
-        msg = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-        res.errors.append(msg)
-        bar.write(f"lost a batch of {len(batch)} run(s) ({msg}); they are not stored: rerun with --resume")
-        return
+        return f.result()
+    except (KeyboardInterrupt, WorkerStartError):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - whatever the executor hands back fails the batch's runs
+        cause = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]
+        return [failed_result(r, f"ExecutorError: the executor lost this run's batch ({cause})", lost=True)
+                for r in batch]
+
+
+def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
+    results = _results(f, batch)
     for r in results:
         if r["trace"] is not None:
             store.put_trace(r["run_id"], r["trace"])
@@ -631,27 +807,31 @@ def _collect(f, batch, store: ResultStore, res: SweepResult, bar) -> None:
             res.ok += 1
         else:
             res.failed += 1
+        if r.get("lost"):
+            res.lost += 1
+            res.errors.append(r["row"]["error"])
+            bar.write(f"run {r['run_id']} failed: {r['row']['error']}; it is stored as failed and the sweep goes on")
     bar.update(len(results))
     res.timeline.append((time.perf_counter() - res.t_start, res.ran))
 
 
-def run_rows(runs: list[dict], *, executor: str = "inline", workers: int | None = None) -> dict:
+def run_rows(runs: list[dict], executor: str = "inline", workers: int | None = None,
+             timeout: float | None = None) -> dict:
     """Run ``runs`` (``{"run_id", "config"}``) on an executor without a store; their rows by run id, in the
     order of ``runs`` (not of completion, so a report built from them is the same on every executor).
 
-    For checks: nothing is written, a lost batch raises :class:`ExecutorError`.
+    For checks: nothing is written. Every run comes back with a row: a run whose worker process died, or
+    whose batch the executor lost, is a failed row naming the cause; one past ``timeout`` seconds of
+    wall-clock time (None: no limit) fails with "timed out after S s (--timeout)".
     """
+    timeout = check_timeout(timeout)
+    _check_workers(workers)
     ex = make_executor(executor, workers)
     rows: dict = {}
     try:
-        futures = [ex.submit(run_batch, b, False, False) for b in make_batches(runs, None, ex.workers)]
+        futures = {ex.submit_batch(b, False, False, timeout): b for b in make_batches(runs, None, ex.workers)}
         for f in cf.as_completed(futures):
-            try:
-                results = f.result()
-            except Exception as exc:   # the worker died or the task could not run
-                raise ExecutorError(f"a batch of runs was lost with its worker: {type(exc).__name__}: "
-                                    f"{' '.join(str(exc).split())}") from None
-            for r in results:
+            for r in _results(f, futures[f]):
                 rows[r["run_id"]] = r["row"]
     except BaseException:
         ex.close(abort=True)

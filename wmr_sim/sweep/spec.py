@@ -2,7 +2,7 @@
 
 A spec has four tables (see ``docs/sweeps.md``)::
 
-    [sweep]    name, description, seed, traces, compress, batch_size
+    [sweep]    name, description, seed, traces, compress, batch_size, timeout
     [base]     fixed values of every run                 e.g. setpoint.t0 = 0.5
     [grid]     lists; their cartesian product            e.g. controller = ["pid", "gpc"]
     [random]   samples = N and distributions             e.g. model.mass_scale = { uniform = [0.8, 1.2] }
@@ -49,12 +49,38 @@ __all__ = ["Param", "Spec", "Dist", "parameters", "load_spec", "parse_spec", "pa
            "canonical_json", "CONTROLLER_NAMES", "MODEL_PARAMS", "TYRE_NOMINAL_LOAD_N", "GRAVITY", "flatten",
            "parse_aliases", "check_controller", "read_toml"]
 
-SECTIONS = {"sweep": "name, description, seed, traces, compress, batch_size",
+SECTIONS = {"sweep": "name, description, seed, traces, compress, batch_size, timeout",
             "controllers": "short names of outside controllers: name = \"module:Class\"",
             "base": "fixed parameter values", "grid": "lists of parameter values",
             "random": "samples and parameter distributions"}
 SWEEP_KEYS = {"name": "str", "description": "str", "seed": "int", "traces": "bool", "compress": "bool",
-              "batch_size": "int"}
+              "batch_size": "int", "timeout": "real"}
+#: A run's wall-clock limit at most [s] (``--timeout``, ``[sweep] timeout``): a day; a run of the longest
+#: set point (3600 s) at the most physics steps (5e7) takes about 3 minutes.
+TIMEOUT_MAX_S = 86400.0
+#: Bytes of a sweep name at most: it names a folder (the default ``--out`` is ``out/sweeps/<name>``).
+NAME_MAX_BYTES = 255
+
+
+def check_timeout(v, where: str = "--timeout") -> float | None:
+    """A run's wall-clock limit in seconds (None: none), or ConfigError naming ``where``."""
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 < v <= TIMEOUT_MAX_S:
+        raise ConfigError(f"{where}: expected a number of seconds in (0, {TIMEOUT_MAX_S:g}] (a run's wall-clock "
+                          f"limit), got {v!r}")
+    return float(v)
+
+
+def check_name(name, where: str) -> str:
+    """A sweep name: one folder name (no '/' or '\\', not '.' or '..', no NUL, at most 255 bytes)."""
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or name in (".", "..") \
+            or len(name.encode("utf-8", "surrogatepass")) > NAME_MAX_BYTES:
+        raise ConfigError(f"{where}: expected a name that is one folder name (not empty, '.' or '..'; no '/', "
+                          f"'\\' or NUL; at most {NAME_MAX_BYTES} bytes), got {str(name)[:80]!r}")
+    return name
+
+
 DIST_KINDS = ("uniform", "normal", "loguniform", "randint", "choice")
 
 
@@ -174,6 +200,8 @@ class Spec:
     traces: bool = True
     compress: bool = False
     batch_size: int | None = None
+    #: Wall-clock limit of each run [s] (None: none); ``--timeout`` overrides it. Not part of a run's id.
+    timeout: float | None = None
     base: dict = field(default_factory=dict)
     grid: dict = field(default_factory=dict)
     random: dict = field(default_factory=dict)
@@ -365,6 +393,9 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
         if k not in SWEEP_KEYS:
             raise ConfigError(f"{source}: [sweep] unknown key {k!r}; expected one of {list(SWEEP_KEYS)}")
         kind = SWEEP_KEYS[k]
+        if kind == "real":
+            check_timeout(v, f"{source}: [sweep] {k}")
+            continue
         ok = (isinstance(v, str) if kind == "str" else isinstance(v, bool) if kind == "bool"
               else isinstance(v, int) and not isinstance(v, bool))
         if not ok:
@@ -372,13 +403,12 @@ def parse_spec(doc: dict, source: str = "spec", text: str = "", default_name: st
                               f"got {v!r} ({_tname(v)})")
     if "batch_size" in sw and sw["batch_size"] < 1:
         raise ConfigError(f"{source}: [sweep] batch_size: expected an integer >= 1, got {sw['batch_size']}")
-    name = sw.get("name", default_name)
-    if not name or any(c in name for c in "/\\\0"):
-        raise ConfigError(f"{source}: [sweep] name: expected a non-empty name without '/', got {name!r}")
+    name = check_name(sw.get("name", default_name), f"{source}: [sweep] name")
     aliases = parse_aliases(doc.get("controllers"), source)
     spec = Spec(name=name, description=sw.get("description", ""), seed=sw.get("seed", 0),
                 traces=sw.get("traces", True), compress=sw.get("compress", False),
-                batch_size=sw.get("batch_size"), source=source, text=text, aliases=aliases)
+                batch_size=sw.get("batch_size"), timeout=check_timeout(sw.get("timeout")), source=source,
+                text=text, aliases=aliases)
     spec.base, spec.grid, spec.random, spec.samples = parse_doc_runs(doc, source, aliases, folder=folder,
                                                                      robot=robot)
     ctrls = spec.controllers
@@ -445,7 +475,8 @@ def _expand(spec: Spec) -> list[dict]:
         axes = [(k, v) for k, v in spec.grid.items() if k != "controller" and _applies(k, c, names)]
         base = {k: v for k, v in spec.base.items() if _applies(k, c, names)}
         base["controller"] = c
-        rand = [(k, d, P.get(k)) for k, d in spec.random.items() if _applies(k, c, names)]
+        rand = [(k, d, lookup(k, f"{spec.source}: [random] {k}", spec.aliases))
+                for k, d in spec.random.items() if _applies(k, c, names)]
         # The robot the draws perturb: its drawn keys' values before the draws (None: the robot's default).
         nominal = {k: spec.base.get(k) for k, _, _ in rand if k.split(".", 1)[0] in ROBOT_GROUPS}
         if c in spec.aliases:
@@ -458,7 +489,11 @@ def _expand(spec: Spec) -> list[dict]:
                     cfg["sample"] = s
                     for k, d, p in rand:
                         if (k, s) not in draws:
-                            draws[k, s] = d.draw(spec.seed, s, p)
+                            # a drawn value meets its key's limits like a typed one (a normal's tail, a
+                            # relative factor on a large nominal): the spec is refused naming the draw
+                            draws[k, s] = check_value(p, d.draw(spec.seed, s, p),
+                                                      f"{spec.source}: [random] {k}: draw {s} ({d.kind} {list(d.args)}"
+                                                      f"{' x nominal ' + format(d.nominal, 'g') if d.relative else ''})")
                         cfg[k] = draws[k, s]
                     if nominal:
                         cfg["nominal"] = nominal
