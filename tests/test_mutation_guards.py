@@ -625,7 +625,7 @@ def test_pid_refuses_a_filter_ratio_and_a_mode_by_name(kw, pattern):
 def test_a_non_finite_measurement_is_named_in_the_error():
     """A nan measurement or set point would make the voltage nan: refused, the message naming y and r_k.
     Kills PID.step mutants 25 and 26."""
-    from controllers import NonFiniteError
+    from controllers.errors import NonFiniteError
     from controllers.pid import PID
     c = PID()
     c.reset()
