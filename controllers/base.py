@@ -31,7 +31,11 @@ class Controller(ABC):
         Number of reference samples asked of the runner, ``n_a + 1`` (>= 1).
     fallbacks : int
         Number of samples at which a QP was not solved and the documented
-        fallback law was applied instead (0 for unconstrained laws).
+        fallback law was applied instead (0 for unconstrained laws); an int >= 0.
+
+    ``step`` returns a finite number (a float) and ``params`` is a dict. An outside controller (not
+    built in) that returns anything else, or raises anything (``SystemExit`` included), fails its run
+    (``wmr_sim.run.simulate.OutsideController``).
     """
 
     ts: float

@@ -46,9 +46,11 @@ false`` is the paper's "saturation only" mode (section 6.3).
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import inspect
 import math
+import sys
 from functools import lru_cache
 
 from .base import Controller
@@ -107,10 +109,13 @@ def resolve(name: str) -> type:
     eps = _entry_points()
     if name in eps:
         try:
-            cls = eps[name].load()
-        except Exception as exc:
+            with contextlib.redirect_stdout(sys.stderr):
+                cls = eps[name].load()
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:   # SystemExit at import too: outside code, a bad input
             raise ControllerError(f"controller {name!r} (entry point {eps[name].value!r}): cannot be loaded: "
-                                  f"{type(exc).__name__}: {exc}") from None
+                                  f"{_cause(exc)}") from None
         return _check_class(name, cls)
     if ":" not in name:
         installed = f", installed {sorted(eps)}" if eps else ""
@@ -120,16 +125,35 @@ def resolve(name: str) -> type:
     if not mod_name or not attr:
         raise TuningError(f"controller {name!r}: expected 'module:Class', e.g. 'mypkg.laws:LQI'")
     try:
-        mod = importlib.import_module(mod_name)
+        with contextlib.redirect_stdout(sys.stderr):        # what the module prints is not the command's output
+            mod = importlib.import_module(mod_name)
+    except KeyboardInterrupt:
+        raise
     except Exception as exc:
         raise ControllerError(f"controller {name!r}: cannot import module {mod_name!r}: "
-                              f"{type(exc).__name__}: {exc} (is it on sys.path / PYTHONPATH?)") from None
+                              f"{_cause(exc)} (is it on sys.path / PYTHONPATH?)") from None
+    except BaseException as exc:   # SystemExit at import: outside code, a bad input
+        raise ControllerError(f"controller {name!r}: cannot import module {mod_name!r}: its import raised "
+                              f"{_cause(exc)}") from None
     obj = mod
     for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ControllerError(f"controller {name!r}: module {mod_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ControllerError(f"controller {name!r}: module {mod_name!r} has no attribute {attr!r}") from None
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # noqa: BLE001 - a module __getattr__ of outside code
+            raise ControllerError(f"controller {name!r}: reading {attr!r} of module {mod_name!r} raised "
+                                  f"{_cause(exc)}") from None
     return _check_class(name, obj)
+
+
+def _cause(exc: BaseException) -> str:
+    """An exception as a message quotes it, in one line cut to 200 characters: ``ValueError: text`` for an
+    Exception, ``SystemExit(3)`` for another BaseException."""
+    text = " ".join((f"{type(exc).__name__}: {exc}" if isinstance(exc, Exception) else repr(exc)).split())
+    return text if len(text) <= 200 else text[:199] + "\u2026"
 
 
 def _check_class(name: str, cls) -> type:
@@ -305,9 +329,17 @@ def build(name: str, params: dict | None = None, model: DiscreteModel | None = N
         c = cls(model=design, **kw)
     except ControllerError:
         raise
-    except Exception as exc:
-        raise ControllerError(f"controller {name!r}: the constructor raised {type(exc).__name__}: {exc}") from None
-    _check_instance(name, c)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:   # SystemExit too: outside code refused its tuning, or failed to build
+        raise ControllerError(f"controller {name!r}: the constructor raised {_cause(exc)}") from None
+    try:
+        _check_instance(name, c)
+    except (ControllerError, KeyboardInterrupt):
+        raise
+    except BaseException as exc:  # noqa: BLE001 - a property of outside code
+        raise ControllerError(f"controller {name!r}: reading preview, mimo, reset or step raised "
+                              f"{_cause(exc)}") from None
     return c
 
 

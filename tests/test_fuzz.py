@@ -81,6 +81,9 @@ REGRESSIONS = [
     ('run --controller builtins:print', 'builtins:print'),
     ('run --controller os:sep', 'class'),
     ('run --plant linear --controller fuzz_laws:BigPreview', 'preview'),
+]
+#: Outside code that fails during the run: a failed run, one line and exit 1 (never 0, 2 or 70).
+RUN_FAILURES = [
     ('run --plant linear --controller fuzz_laws:Raises', 'ZeroDivisionError'),
 ]
 FUZZ_LAWS = """
@@ -110,6 +113,17 @@ def _materialise(cmd: str, tmp_path: Path):
             a = str(p)
         out.append(a)
     return out
+
+
+@pytest.mark.parametrize("argv,word", RUN_FAILURES, ids=[c for c, _ in RUN_FAILURES])
+def test_outside_code_failing_in_the_run_is_one_line_exit_1(tmp_path, monkeypatch, argv, word):
+    (tmp_path / "fuzz_laws.py").write_text(FUZZ_LAWS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    argv = _materialise(argv, tmp_path)
+    rc, out, err = _run(argv, tmp_path)
+    _assert_clean_exit(argv, rc, out, err, tmp_path, allowed=(1,))
+    assert len(err.strip().splitlines()) == 1, err
+    assert word in err and "ended the run" in err, (word, err)
 
 
 @pytest.mark.parametrize("argv,word", REGRESSIONS, ids=[c for c, _ in REGRESSIONS])

@@ -129,20 +129,37 @@ def test_the_python_api_and_set_read_tuning_text_alike(key, text, expected):
     (["--controller", "lqi_law:Nope"], ["lqi_law", "Nope"]),
     (["--controller", "lqi_law:LQI", "--param", "r=-1"], ["lqi_law:LQI", "ValueError", "r"]),
     (["--controller", "lqi_law:LQI", "--param", "nope=1"], ["nope", "q_angle"]),
-    (["--controller", "broken_laws:NaNLaw"], ["broken_laws:NaNLaw", "finite"]),
     (["--controller", "broken_laws:NoPreview"], ["preview", "[1, 10000]"]),
-    (["--controller", "broken_laws:Raises"], ["broken_laws:Raises", "ZeroDivisionError"]),
 ])
 def test_outside_controller_failures_are_one_line(capsys, tmp_path, monkeypatch, argv, words):
+    """A law that cannot be used as given is a bad input: one line, exit 2."""
+    _broken_laws(tmp_path, monkeypatch)
+    line = one_line(capsys, "run", "--plant", "linear", *argv)
+    for w in words:
+        assert w in line, (w, line)
+
+
+def _broken_laws(tmp_path, monkeypatch):
     (tmp_path / "broken_laws.py").write_text(
         "class NaNLaw:\n    preview = 1\n    def __init__(self, model): pass\n"
         "    def reset(self, y0=0.0, u0=0.0): pass\n    def step(self, y, r): return float('nan')\n"
         "class NoPreview(NaNLaw):\n    preview = 0\n"
         "class Raises(NaNLaw):\n    def step(self, y, r): return 1 / 0\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    line = one_line(capsys, "run", "--plant", "linear", *argv)
-    for w in words:
-        assert w in line, (w, line)
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--controller", "broken_laws:NaNLaw"], ["broken_laws:NaNLaw", "finite"]),
+    (["--controller", "broken_laws:Raises"], ["broken_laws:Raises", "ZeroDivisionError"]),
+])
+def test_outside_controller_failing_during_the_run_is_a_failed_run(capsys, tmp_path, monkeypatch, argv, words):
+    """A law that fails while it runs (raises, returns nan) is a failed run: one line naming it, exit 1."""
+    _broken_laws(tmp_path, monkeypatch)
+    assert main(["run", "--plant", "linear", *argv]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    for w in words + ["ended the run"]:
+        assert w in err[0], (w, err[0])
 
 
 def test_entry_point_group_names_an_installed_controller(monkeypatch, tmp_path):

@@ -16,6 +16,7 @@ Format (``docs/checks.md``)::
     random.samples = 20                # optional: a population, with the sweep's distributions
     random.model.mass_scale = { uniform = [0.8, 1.2] }
     expect.overshoot_pct = { max = 2.0, quantile = 0.95 }   # without quantile: every run
+    timeout = 60                       # optional (here or in [defaults]): each run's wall-clock limit [s]
 
 A metric without a wheel suffix applies to both wheels (``_left``/``_right``
 select one). A population (``random.samples``) draws as a sweep does, with
@@ -34,7 +35,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .run.keys import Param, check_value
-from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS
+from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS, check_timeout
 from .sweep.spec import (RUNS_MAX, Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
                          parse_aliases, parse_doc_runs, read_toml)
 
@@ -43,7 +44,8 @@ __all__ = ["Expectation", "Check", "CheckSpec", "load_checks", "parse_checks", "
 
 BOUND_KEYS = ("min", "max", "quantile")
 TOP_TABLES = {"controllers": "optional short names of outside controllers: name = \"module:Class\"",
-              "defaults": "optional keys every check shares (run keys, robot = \"FILE\", random.*, expect.*)",
+              "defaults": "optional keys every check shares (run keys, robot = \"FILE\", timeout = S, random.*, "
+                          "expect.*)",
               "check": "one [check.<name>] table per check"}
 
 
@@ -70,6 +72,7 @@ class Check:
     runs: list                      # [{"run_id", "config"}]
     expects: list
     population: bool = False
+    timeout: float | None = None    # wall-clock limit of each run [s] (None: the command's --timeout)
 
 
 @dataclass
@@ -138,6 +141,7 @@ def _check(name: str, table, source: str, aliases: dict, defaults: dict | None =
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: expected a table, got {table!r} ({_tname(table)})")
     flat = {**(defaults or {}), **_flat_check(table)}
+    timeout = check_timeout(flat.pop("timeout"), f"{where}: timeout") if "timeout" in flat else None
     expect = {k[len("expect."):]: v for k, v in flat.items() if k.startswith("expect.")}
     if "expect" in flat:
         raise ConfigError(f"{where}: expect: expected a table of metric = {{ min, max }}, got {flat['expect']!r}")
@@ -156,7 +160,7 @@ def _check(name: str, table, source: str, aliases: dict, defaults: dict | None =
     runs = expand(spec)
     population = samples > 0
     expects = [_expectation(m, b, f"{where} expect.{m}", population) for m, b in expect.items()]
-    return Check(name, runs, expects, population)
+    return Check(name, runs, expects, population, timeout)
 
 
 def _nest(flat: dict) -> dict:
@@ -267,9 +271,60 @@ def evaluate(check: Check, rows: dict, baseline: dict | None = None, rtol: float
     return CheckResult(check.name, not failures, failures, values, len(mine), errors)
 
 
-def run_checks(cs: CheckSpec, *, executor: str = "inline", workers: int | None = None,
-               baseline: dict | None = None, rtol: float = 0.05) -> list[CheckResult]:
-    """Run every check's runs on a sweep executor and evaluate them."""
+def run_limits(cs: CheckSpec, timeout: float | None = None) -> dict:
+    """Each run's wall-clock limit [s] by run id: the largest of the limits of the checks that hold it (a
+    check's own ``timeout``, else ``timeout``; None, no limit, is the largest)."""
+    out: dict = {}
+    for c in cs.checks:
+        lim = c.timeout if c.timeout is not None else timeout
+        for r in c.runs:
+            rid = r["run_id"]
+            if rid not in out:
+                out[rid] = lim
+            elif out[rid] is not None:
+                out[rid] = None if lim is None else max(out[rid], lim)
+    return out
+
+
+def _run_rows(runs: list, executor: str, workers, limit):
+    """``run_rows`` with each run at most ``limit`` seconds (None: unlimited): the executor's own limit where
+    ``run_rows`` takes one, and in this process (``inline``) :func:`~wmr_sim.run.simulate.run_guard`'s, which
+    also puts an outside controller's run in a child process."""
+    import inspect
+
+    from .run.simulate import run_guard
     from .sweep.runner import run_rows
-    rows = run_rows(cs.runs, executor=executor, workers=workers)
-    return [evaluate(c, rows, baseline, rtol) for c in cs.checks]
+    kw = {"timeout": limit} if limit is not None and "timeout" in inspect.signature(run_rows).parameters else {}
+    with run_guard(timeout=limit, isolate=True):
+        return run_rows(runs, executor=executor, workers=workers, **kw)
+
+
+def run_checks(cs: CheckSpec, *, executor: str = "inline", workers: int | None = None,
+               baseline: dict | None = None, rtol: float = 0.05, timeout: float | None = None) -> list[CheckResult]:
+    """Run every check's runs on a sweep executor and evaluate them; ``timeout`` [s] limits each run of the
+    checks that set no ``timeout`` of their own (a run past its limit fails)."""
+    timeout = check_timeout(timeout, "timeout")
+    limits = run_limits(cs, timeout)
+    groups: dict = {}
+    for r in cs.runs:
+        groups.setdefault(limits[r["run_id"]], []).append(r)
+    rows: dict = {}
+    for limit, runs in groups.items():
+        rows.update(_run_rows(runs, executor, workers, limit))
+    results = []
+    for c in cs.checks:
+        lim = c.timeout if c.timeout is not None else timeout
+        mine = rows
+        if lim is not None and any(limits[r["run_id"]] != lim for r in c.runs):
+            mine = {**rows, **{r["run_id"]: _past_limit(rows[r["run_id"]], lim) for r in c.runs}}
+        results.append(evaluate(c, mine, baseline, rtol))
+    return results
+
+
+def _past_limit(row: dict, limit: float) -> dict:
+    """A run shared with a check of a longer limit, seen from a check of ``limit``: failed if it took longer."""
+    wall = row.get("wall_s")
+    if row.get("status") == "ok" and isinstance(wall, (int, float)) and wall > limit:
+        return {**row, "status": "failed", "error": f"TimeoutError: took {wall:.3g} s, past this check's limit of "
+                                                    f"{limit:g} s (timeout)"}
+    return row

@@ -570,24 +570,53 @@ def saved_model(ident: IdentResult, run_keys: dict, mjcf_sha256: str | None) -> 
             "levels_v": list(ident.levels), "run_keys": run_keys, "mjcf_sha256": mjcf_sha256}
 
 
+#: Bytes of a saved model file at most (one written by ``identify --save`` holds a few kB).
+SAVED_MODEL_MAX_BYTES = 4 * 1024 * 1024
+#: The range of a saved design model's K [rad/s/V] and tau [s]: K from 1 mrad/s a volt (0.7 deg/s at 12 V;
+#: below it the laws' design is numerically meaningless, 1e-300 overflows it) to the linear plant's bound
+#: (``plant.K`` <= 1000: Table 4 runs the design model as its linear plant), tau within ``plant.tau``'s bounds.
+DESIGN_K_RANGE = (1e-3, 1000.0)
+DESIGN_TAU_RANGE = (1e-4, 100.0)
+_SAVED: dict = {}
+
+
 def load_saved_model(path) -> tuple[float, float]:
-    """K and tau of a file written by ``identify --save`` (ConfigError naming the file otherwise)."""
+    """K and tau of a file written by ``identify --save`` (ConfigError naming the file otherwise).
+
+    The file: a regular file of at most :data:`SAVED_MODEL_MAX_BYTES`, JSON with K [rad/s/V] and tau [s] in
+    :data:`DESIGN_K_RANGE` and :data:`DESIGN_TAU_RANGE`. Read once per file version."""
     import json
     import math
+    import os
     from pathlib import Path
-    p = Path(path)
+
+    from .files import check_path, quote, read_bounded
+    p = check_path(path, "design.model")
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"design.model: file not found: {p} (expected 'paper', 'identified' or a file of "
-                          f"`wmr-sim identify --save`)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"design.model {p}: not a model file of `wmr-sim identify --save`: {exc}") from None
+        st = os.stat(p)
+        key = (str(p), st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None
+    if key is not None and key in _SAVED:
+        return _SAVED[key]
+    expected = "a model file of `wmr-sim identify --save`"
+    if key is None and not Path(p).exists():
+        raise ConfigError(f"design.model: file not found: {p} (expected 'paper', 'identified', 'auto' or {expected})")
+    data = read_bounded(p, "design.model", SAVED_MODEL_MAX_BYTES, expected)
+    try:
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ConfigError(f"design.model {p}: not {expected}: {' '.join(str(exc).split())[:200]}") from None
     K, tau = (doc.get(k) if isinstance(doc, dict) else None for k in ("K", "tau"))
-    ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0 for v in (K, tau))
-    if not ok:
-        raise ConfigError(f"design.model {p}: expected finite K > 0 and tau > 0, got K={K!r}, tau={tau!r}")
-    return float(K), float(tau)
+    for name, v, (lo, hi), unit in (("K", K, DESIGN_K_RANGE, "rad/s/V"), ("tau", tau, DESIGN_TAU_RANGE, "s")):
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi
+        if not ok:
+            raise ConfigError(f"design.model {p}: {name}: expected a number in [{lo:g}, {hi:g}] {unit}, got "
+                              f"{quote(v)}")
+    out = (float(K), float(tau))
+    if key is not None:
+        _SAVED[key] = out
+    return out
 
 
 def design_model_for(rd, kind: str):

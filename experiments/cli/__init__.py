@@ -5,12 +5,15 @@ Subcommands: ``identify``, ``run``, ``table4``, ``reproduce``, ``sweep``,
 tuning, set point, option, spec or outside controller, an unwritable or full
 output folder) reaches here as one of the project's error classes
 (:mod:`wmr_sim.errors`, :class:`controllers.ControllerError`) and is printed as
-one line on stderr, exit code 2; there is no traceback. Anything else is a bug:
+one line on stderr, exit code 2; there is no traceback. A run that started and failed for a reason of
+its own (outside code that raised, returned what the contract forbids or ended its process, a run past
+``--timeout``: :class:`wmr_sim.run.simulate.RunFailed`) is one line and exit code 1. Anything else is a bug:
 one "internal error, please report" line, exit code 70 (EX_SOFTWARE), and the
 traceback only with ``--debug`` (or ``WMR_SIM_DEBUG=1``).
 """
 from __future__ import annotations
 
+import errno
 import os
 import sys
 
@@ -20,6 +23,10 @@ from .common import Parser, UsageError, one_line
 __all__ = ["main", "build_parser"]
 
 SUBCOMMANDS = (identify, run, table4, reproduce, sweep, check, replay)
+
+
+#: OSError numbers that mean the file name itself is refused by the system (too long, a loop of links).
+_NAME_ERRNOS = (errno.ENAMETOOLONG, errno.ELOOP)
 
 
 def build_parser() -> Parser:
@@ -42,12 +49,19 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.append(os.getcwd())
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv[:1] or os.environ.get("WMR_SIM_DEBUG", "") not in ("", "0")
+    from wmr_sim.run.simulate import RunFailed
     try:
         a = build_parser().parse_args(argv)
-        return a.func(a)
+        try:
+            return a.func(a)
+        except SystemExit as exc:       # outside code that got past the boundary: never a silent exit
+            raise RunFailed(f"outside code ended the command: {exc!r}") from None
     except UsageError as exc:
         print(one_line(str(exc)), file=sys.stderr)
         return 2
+    except RunFailed as exc:
+        print(f"wmr-sim: run failed: {one_line(str(exc))}", file=sys.stderr)
+        return 1
     except (WmrSimError, ControllerError) as exc:
         print(f"wmr-sim: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -61,6 +75,12 @@ def main(argv: list[str] | None = None) -> int:
         print("wmr-sim: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:   # a bug: say so in one line, the traceback on request
+        if isinstance(exc, OSError) and exc.errno in _NAME_ERRNOS:
+            # A file name the system refuses (too long, a loop of links) is the user's input: one line.
+            name = "" if exc.filename is None else str(exc.filename)
+            print(f"wmr-sim: error: {one_line(repr(name))}: {exc.strerror}; expected a file name of at most "
+                  f"255 bytes a component and 4095 in all", file=sys.stderr)
+            return 2
         if debug:
             import traceback
             traceback.print_exc()

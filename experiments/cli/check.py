@@ -5,7 +5,7 @@ import json
 import sys
 import xml.etree.ElementTree as ET
 
-from .common import add_robot_option, print_json
+from .common import add_robot_option, one_line, print_json, timeout_of
 
 __all__ = ["add_parser", "cmd_check", "junit_xml", "markdown"]
 
@@ -37,21 +37,54 @@ def markdown(results, source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: Bytes of a baseline file at most (a --json output holds about 1 kB a check).
+BASELINE_MAX_BYTES = 16 * 1024 * 1024
+
+
 def _baseline(path) -> dict:
+    """The gated values of each check of a ``check --json`` output: a regular file of at most
+    :data:`BASELINE_MAX_BYTES` (ConfigError naming what is wrong with it otherwise)."""
     from wmr_sim.errors import ConfigError
+    from wmr_sim.files import quote, read_bounded
+    what = "the output of `wmr-sim check --json`"
+    data = read_bounded(path, "--baseline", BASELINE_MAX_BYTES, what)
     try:
-        with open(path, encoding="utf-8") as f:
-            doc = json.load(f)
-    except FileNotFoundError:
-        raise ConfigError(f"--baseline: file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"--baseline {path}: not a JSON file of `wmr-sim check --json`: {exc}") from None
+        doc = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ConfigError(f"--baseline {path}: not a JSON file of `wmr-sim check --json`: "
+                          f"{' '.join(str(exc).split())[:200]}") from None
     checks = doc.get("checks") if isinstance(doc, dict) else None
-    if not isinstance(checks, list) or not all(isinstance(c, dict) and "name" in c for c in checks):
-        raise ConfigError(f"--baseline {path}: expected the output of `wmr-sim check --json` "
-                          f"(an object with a 'checks' list)")
-    return {c["name"]: {k: v for k, v in (c.get("values") or {}).items() if isinstance(v, (int, float))}
-            for c in checks}
+    if not isinstance(checks, list) or not all(isinstance(c, dict) and isinstance(c.get("name"), str)
+                                               for c in checks):
+        raise ConfigError(f"--baseline {path}: expected {what} (an object with a 'checks' list of objects with "
+                          f"a 'name')")
+    out = {}
+    for c in checks:
+        values = c.get("values")
+        if values is None:
+            values = {}
+        if not isinstance(values, dict):
+            raise ConfigError(f"--baseline {path}: check {quote(c['name'])}: values: expected an object of gated "
+                              f"values (name: number), got {quote(values)} ({type(values).__name__})")
+        out[c["name"]] = {k: v for k, v in values.items()
+                          if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return out
+
+
+def _outputs(a) -> None:
+    """``--junit``, ``--markdown``: file names the system takes, writable, and not one file for both."""
+    from pathlib import Path
+
+    from wmr_sim.errors import ConfigError
+    from wmr_sim.files import check_path
+    from wmr_sim.store import check_writable
+    paths = {}
+    for opt, path in (("--junit", a.junit), ("--markdown", a.markdown)):
+        if path:
+            paths[opt] = check_writable(check_path(path, f"check {opt}"))
+    if len(paths) == 2 and Path(paths["--junit"]).resolve() == Path(paths["--markdown"]).resolve():
+        raise ConfigError(f"check --junit {a.junit} and --markdown {a.markdown}: the same file; expected two "
+                          f"files (one would overwrite the other)")
 
 
 def cmd_check(a) -> int:
@@ -59,18 +92,24 @@ def cmd_check(a) -> int:
 
     from wmr_sim.checks import load_checks, run_checks
     from wmr_sim.errors import ConfigError
+    from wmr_sim.files import TEXT_FILE_MAX_BYTES, check_file
     from wmr_sim.store import atomic_write_text, jsonable
 
     if not (a.rtol >= 0 and a.rtol < float("inf")):
         raise ConfigError(f"--rtol: expected a finite number >= 0, got {a.rtol!r}")
+    timeout = timeout_of(a)
+    check_file(a.spec, "check SPEC", TEXT_FILE_MAX_BYTES, "a check spec (TOML)")
     cs = load_checks(a.spec, robot=a.robot)      # every key, metric and controller checked before any run
-    from wmr_sim.store import check_writable
-    for path in (a.junit, a.markdown):
-        if path:
-            check_writable(path)
+    _outputs(a)
     baseline = _baseline(a.baseline) if a.baseline else None
+    if baseline is not None and not set(baseline) & {c.name for c in cs.checks}:
+        raise ConfigError(f"--baseline {a.baseline}: none of its checks ({', '.join(sorted(baseline)[:5]) or 'none'}"
+                          f"{', ...' if len(baseline) > 5 else ''}) is in {a.spec} "
+                          f"({', '.join(c.name for c in cs.checks[:5])}{', ...' if len(cs.checks) > 5 else ''}); "
+                          f"expected the --json output of the same spec")
     t = time.perf_counter()
-    results = run_checks(cs, executor=a.executor, workers=a.workers, baseline=baseline, rtol=a.rtol)
+    results = run_checks(cs, executor=a.executor, workers=a.workers, baseline=baseline, rtol=a.rtol,
+                         timeout=timeout)
     elapsed = time.perf_counter() - t
     if a.junit:
         atomic_write_text(a.junit, junit_xml(results, a.spec, elapsed))
@@ -82,7 +121,7 @@ def cmd_check(a) -> int:
                                 "values": jsonable(r.values), "errors": r.errors} for r in results]})
     else:
         for r in results:
-            print(r.line())
+            print(one_line(r.line()))
         print(f"{sum(r.passed for r in results)} of {len(results)} checks passed ({len(cs.runs)} runs, "
               f"{elapsed:.1f} s)", file=sys.stderr)
     return 0 if all(r.passed for r in results) else 1
@@ -102,4 +141,7 @@ def add_parser(sub) -> None:
     s.add_argument("--executor", default="local", metavar="inline|local|dask|dask://HOST:PORT",
                    help="where the runs go (as for sweeps; default local processes)")
     s.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: CPUs)")
+    s.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit of each run [s] for the checks that set no timeout of their own (a "
+                        "check's or [defaults]' timeout = S); a run past it fails its check (default: none)")
     s.set_defaults(func=cmd_check)

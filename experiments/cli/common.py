@@ -3,15 +3,32 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 
 from wmr_sim.store import jsonable
 
-__all__ = ["Parser", "UsageError", "print_json", "add_controller_options", "one_line", "add_robot_option", "robot_keys"]
+__all__ = ["Parser", "UsageError", "print_json", "add_controller_options", "one_line", "add_robot_option", "robot_keys",
+           "add_timeout_option", "timeout_of", "QUOTE_MAX"]
+
+
+#: A quoted value or a word longer than this many characters is cut in a message (:func:`one_line`).
+QUOTE_MAX = 200
+_LONG = re.compile(r"""'[^']{%d,}'|"[^"]{%d,}"|\S{%d,}""" % (QUOTE_MAX - 1, QUOTE_MAX - 1, QUOTE_MAX + 1))
+
+
+def _cut(m) -> str:
+    s = m.group(0)
+    if len(s) <= QUOTE_MAX:
+        return s
+    if s[0] in "'\"" and s[-1] == s[0]:
+        return s[:QUOTE_MAX - 2] + "\u2026" + s[0]
+    return s[:QUOTE_MAX - 1] + "\u2026"
 
 
 def one_line(text: str) -> str:
-    """``text`` folded to one line (a message must never spill over several)."""
-    return " ".join(str(text).split())
+    """``text`` folded to one line (a message must never spill over several), each value it quotes (and each
+    word) cut to :data:`QUOTE_MAX` characters with an ellipsis: the one place a printed message is capped."""
+    return _LONG.sub(_cut, " ".join(str(text).split()))
 
 
 class UsageError(Exception):
@@ -50,5 +67,18 @@ def robot_keys(a) -> dict:
     """The run keys of ``--robot FILE`` (empty without it)."""
     if getattr(a, "robot", None) is None:
         return {}
+    from wmr_sim.files import TEXT_FILE_MAX_BYTES, check_file
     from wmr_sim.run.profile import load_profile
+    check_file(a.robot, "--robot", TEXT_FILE_MAX_BYTES, "a robot profile (TOML)")
     return load_profile(a.robot)
+
+
+def add_timeout_option(s, what: str = "a run") -> None:
+    s.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help=f"wall-clock limit of {what} [s]: a run past it is stopped and fails (default: none)")
+
+
+def timeout_of(a):
+    """``--timeout`` checked: None or a number in (0, 86400] s (ConfigError naming it)."""
+    from wmr_sim.run.simulate import check_timeout
+    return check_timeout(a.timeout, "--timeout")

@@ -62,8 +62,9 @@ def cmd_identify(a) -> int:
         rd = rd.with_keys(extra, text=True)
     levels = parse_levels(a.levels) if a.levels is not None else None
     if a.save:
+        from wmr_sim.files import check_path
         from wmr_sim.store import check_writable
-        check_writable(a.save)
+        check_writable(check_path(a.save, "identify --save"))
     plant = build_plant(rd)
     r = identify(plant, hold=a.hold, du=a.du, levels=levels, sample_period=a.sample_period)
     d = r.full_dict()

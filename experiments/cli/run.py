@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import add_controller_options, add_robot_option, print_json, robot_keys
+from .common import add_controller_options, add_robot_option, add_timeout_option, print_json, robot_keys, timeout_of
 
 __all__ = ["add_parser", "cmd_run", "rundef_from_args"]
 
@@ -41,16 +41,21 @@ def rundef_from_args(a):
 
 
 def cmd_run(a) -> int:
-    from wmr_sim.run import build_controllers, build_plant, controller_params, simulate, trace_metrics
+    """The run: its controllers are built and run under :func:`wmr_sim.run.simulate.run_guard` (``--timeout``;
+    an outside controller in a child process, so that whatever it does ends its run only: exit 1)."""
+    from wmr_sim.files import check_path
+    from wmr_sim.run import build_plant, simulate, trace_metrics
+    from wmr_sim.run.simulate import run_guard
 
+    timeout = timeout_of(a)
     rd = rundef_from_args(a)
     from wmr_sim.store import check_writable
-    for path in (a.csv, a.rrd):          # before the run: an unwritable output is said at once
+    for opt, path in (("--csv", a.csv), ("--rrd", a.rrd)):     # before the run: a bad output is said at once
         if path:
-            check_writable(path)
+            check_writable(check_path(path, f"run {opt}"))
     plant = build_plant(rd)
-    ctrls = build_controllers(rd)
-    tr = simulate(rd, plant=plant, controllers=ctrls, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")
+    with run_guard(timeout=timeout, isolate=True):
+        tr = simulate(rd, plant=plant, record_bodies=bool(a.rrd) and rd.plant_kind == "mujoco")
     metrics = trace_metrics(tr, rd)
     import sys
 
@@ -59,7 +64,7 @@ def cmd_run(a) -> int:
     for w in warnings[:1]:
         print(f"wmr-sim: warning: {w}", file=sys.stderr)
     out = {
-        "controller": rd.controller, "plant": rd.plant_kind, "params": controller_params(ctrls, rd),
+        "controller": rd.controller, "plant": rd.plant_kind, "params": dict(tr.params or {}),
         "run": dict(rd.config), "run_id": rd.run_id,
         "setpoint": {"kind": rd.get("setpoint.kind"), "amplitude_rad": rd.get("setpoint.amplitude"),
                      "slope_rad_s": rd.get("setpoint.slope"), "t0_s": rd.t0,
@@ -119,4 +124,5 @@ def add_parser(sub) -> None:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--csv", metavar="PATH", help="write the trace as CSV")
     s.add_argument("--rrd", metavar="PATH", help="write a rerun recording")
+    add_timeout_option(s, "the run")
     s.set_defaults(func=cmd_run)

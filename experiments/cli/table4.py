@@ -1,18 +1,23 @@
 """``wmr-sim table4``: the paper's Table 4 (1 rad step), beside the paper's numbers."""
 from __future__ import annotations
 
-from .common import add_robot_option, print_json, robot_keys
+from .common import add_robot_option, add_timeout_option, print_json, robot_keys, timeout_of
 
 __all__ = ["add_parser", "cmd_table4"]
 
 
 def cmd_table4(a) -> int:
+    """Table 4's runs under :func:`wmr_sim.run.simulate.run_guard`, as ``run``'s: each run at most ``--timeout``
+    seconds, an outside controller's runs in a child process; a failed run fails the table (exit 1)."""
     from experiments.table4 import format_table4, table4
+    from wmr_sim.run.simulate import run_guard
+    timeout = timeout_of(a)
     names = tuple(n.strip() for n in a.controllers.split(",") if n.strip())
     from wmr_sim.run import split_pairs
     plant = a.plant or ("mujoco" if a.robot else "linear")
-    res = table4(plant, timestep=a.timestep, names=names, keys=robot_keys(a),
-                 text_keys=split_pairs(a.set, "--set"))
+    with run_guard(timeout=timeout, isolate=True):
+        res = table4(plant, timestep=a.timestep, names=names, keys=robot_keys(a),
+                     text_keys=split_pairs(a.set, "--set"))
     if a.json:
         print_json(res)
     else:
@@ -32,4 +37,5 @@ def add_parser(sub) -> None:
     s.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any run key of docs/sweeps.md but the controller, set on every run; repeatable")
     s.add_argument("--json", action="store_true", help="print one JSON object")
+    add_timeout_option(s, "each run")
     s.set_defaults(func=cmd_table4)

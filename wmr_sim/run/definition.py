@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from functools import cached_property
 from types import MappingProxyType
@@ -17,9 +18,12 @@ from types import MappingProxyType
 from controllers.registry import CONTROLLER_NAMES
 
 from ..errors import ConfigError
-from .keys import ALIAS_PREFIX, PHYSICS_STEPS_MAX, TS, check_value, controller_names, lookup, parameters, parse_text, tuning_owner
+from ..files import check_path, quote
+from .keys import (ALIAS_PREFIX, PHYSICS_STEPS_MAX, PHYSICS_STEPS_WHY, TS, check_value, controller_names, lookup,
+                   parameters, parse_text, tuning_owner)
 
-__all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_run", "check_alias", "split_pairs"]
+__all__ = ["RunDef", "canonical_json", "run_id", "check_combination", "check_run", "check_alias", "split_pairs",
+           "check_size", "check_mjcf", "check_files", "mjcf_timestep"]
 
 _PLANT_ONLY_MUJOCO = ("plant.actuation", "plant.settle", "plant.timestep", "plant.mjcf", "battery.v_open",
                       "battery.r_internal", "pose.feedback", "odometry.track_scale", "odometry.distance_scale")
@@ -59,34 +63,62 @@ def check_size(cfg: dict, where: str, samples: int | None = None) -> None:
     """A run's physics steps (its length / timestep) within :data:`~wmr_sim.run.keys.PHYSICS_STEPS_MAX`.
 
     The length is ``setpoint.duration``, or, given the run's number of control ``samples`` (a path's plan
-    sets its own length), ``samples * TS``."""
+    sets its own length), ``samples * TS``; the timestep is ``plant.timestep``, else the MJCF's own
+    (:func:`mjcf_timestep`: ``plant.mjcf``'s, or the shipped model's)."""
     if cfg.get("plant.kind", "mujoco") != "mujoco":
         return
-    dt = cfg.get("plant.timestep") or 1e-3          # none: the shipped model's 1 ms
+    dt, dt_what = cfg.get("plant.timestep"), "plant.timestep"
+    if dt is None:
+        dt = mjcf_timestep(cfg.get("plant.mjcf"), where)
+        dt_what = f"the timestep of {cfg['plant.mjcf']}" if cfg.get("plant.mjcf") else "the model's timestep"
+        p = parameters()["plant.timestep"]
+        if not p.lo <= dt <= p.hi:          # the file's own timestep is held to plant.timestep's bounds
+            raise ConfigError(f"{where}: {dt_what}: expected a value in [{p.lo:g}, {p.hi:g}] s, got {dt:g} s "
+                              f"(bound: {p.why}); set plant.timestep")
     if samples is None:
         dur, what = cfg.get("setpoint.duration", parameters()["setpoint.duration"].default), "setpoint.duration"
     else:
         dur, what = samples * TS, "the run's length"
     steps = dur / dt
     if steps > PHYSICS_STEPS_MAX:
-        raise ConfigError(f"{where}: {what} / plant.timestep: expected at most {PHYSICS_STEPS_MAX:.0e} "
-                          f"physics steps (about 3 min of CPU), got {dur:g} s / {dt:g} s = {steps:.3g}")
+        raise ConfigError(f"{where}: {what} / {dt_what}: expected at most {PHYSICS_STEPS_MAX:.0e} physics steps "
+                          f"({PHYSICS_STEPS_WHY}), got {dur:g} s / {dt:g} s = {steps:.3g}")
 
 
+#: (resolved path, mtime, size) of a checked MJCF -> its own timestep [s] (None: the shipped model).
 _MJCF_OK: dict = {}
 
 
-def check_mjcf(path, where: str) -> None:
-    """The robot MJCF of ``plant.mjcf``: a file that MuJoCo compiles, with the named elements the code uses
-    (robot_mjcf/README.md) and a floor (a geom of the world body); ConfigError/ModelError naming it otherwise.
-    Checked once per file version."""
-    from pathlib import Path
-    p = Path(path)
+def _mjcf_key(path, where: str):
+    p = check_path(path, f"{where}: plant.mjcf")
     try:
-        key = (str(p.resolve()), p.stat().st_mtime_ns)
+        st = p.stat()
+        return p, (str(p.resolve()), st.st_mtime_ns, st.st_size)
     except OSError:
         raise ConfigError(f"{where}: plant.mjcf: file not found: {path} (expected a robot scene MJCF: the robot "
                           f"and a floor)") from None
+
+
+def mjcf_timestep(path, where: str = "run") -> float:
+    """The physics timestep [s] an MJCF sets for itself (``<option timestep>``; ``path`` None: the shipped
+    ``robot_mjcf/scene.xml``), read once per file version (:func:`check_mjcf`)."""
+    if path is None:
+        if None not in _MJCF_OK:
+            from ..model import load_spec
+            _MJCF_OK[None] = float(load_spec(None).option.timestep)
+        return _MJCF_OK[None]
+    _, key = _mjcf_key(path, where)
+    if key not in _MJCF_OK:
+        check_mjcf(path, where)
+    return _MJCF_OK[key]
+
+
+def check_mjcf(path, where: str) -> None:
+    """The robot MJCF of ``plant.mjcf``: a file name the system takes (:func:`wmr_sim.files.check_path`), a
+    file that MuJoCo compiles, with the named elements the code uses (robot_mjcf/README.md) and a floor (a geom
+    of the world body); ConfigError/ModelError naming it otherwise. Checked once per file version, which
+    records the file's own timestep (:func:`mjcf_timestep`)."""
+    p, key = _mjcf_key(path, where)
     if key in _MJCF_OK:
         return
     from ..model import check_names, compile_spec, load_spec
@@ -96,16 +128,58 @@ def check_mjcf(path, where: str) -> None:
     if not world_geoms:
         raise ConfigError(f"{where}: plant.mjcf {path}: no floor (no geom on the world body); expected a scene "
                           f"file with the robot and a floor, as robot_mjcf/scene.xml includes robot_mjcf/wmr.xml")
-    _MJCF_OK[key] = True
+    _MJCF_OK[key] = float(m.opt.timestep)
+
+
+def check_files(cfg: dict, where: str) -> None:
+    """The files a run names, before it runs: their names (:func:`wmr_sim.files.check_path`), a saved
+    ``design.model`` read (K and tau in range, :func:`wmr_sim.identify.load_saved_model`) and a
+    ``setpoint.path`` CSV named by a file name the system takes (read when the set point is built). Each file
+    version is checked once (a spec's 200 000 runs naming one file cost one stat each)."""
+    design = cfg.get("design.model")
+    if isinstance(design, str) and design.strip().lower() not in DESIGN_WORDS:
+        try:
+            st = os.stat(design)
+            version = (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+        except (OSError, ValueError):
+            version = None
+        if version is None or _FILES_OK.get(design) != version:
+            from ..identify import load_saved_model
+            check_path(design, f"{where}: design.model")
+            load_saved_model(design)
+            if version is not None:
+                _remember(design, version)
+    sp = cfg.get("setpoint.path")
+    if cfg.get("setpoint.kind") == "path" and isinstance(sp, str) and _FILES_OK.get(sp) != "name":
+        from ..paths import NAMED
+        if sp not in NAMED:
+            check_path(sp, f"{where}: setpoint.path")
+            _remember(sp, "name")
+
+
+#: File names (and versions of design-model files) :func:`check_files` has checked in this process.
+_FILES_OK: dict = {}
+
+
+def _remember(key: str, version) -> None:
+    _FILES_OK[key] = version
+    while len(_FILES_OK) > 256:
+        _FILES_OK.pop(next(iter(_FILES_OK)))
+
+
+#: The words of ``design.model`` that are not a file.
+DESIGN_WORDS = ("paper", "identified", "auto")
 
 
 def check_run(cfg: dict, where: str, lengths: dict | None = None) -> None:
-    """Every check of one run's keys beyond each key's own: plant/key combinations, its set point (built once
-    per set point in ``lengths``, which maps the keys the set point reads to its number of samples) and its
-    size. The one check of :meth:`RunDef.from_keys` and of each run a sweep or check spec expands to."""
+    """Every check of one run's keys beyond each key's own: plant/key combinations, the files it names, its
+    set point (built once per set point in ``lengths``, which maps the keys the set point reads to its number
+    of samples) and its size. The one check of :meth:`RunDef.from_keys` and of each run a sweep or check spec
+    expands to."""
     check_combination(cfg, where)
     if cfg.get("plant.mjcf") is not None and cfg.get("plant.kind", "mujoco") == "mujoco":
         check_mjcf(cfg["plant.mjcf"], where)
+    check_files(cfg, where)
     path = cfg.get("setpoint.kind") == "path"
     if not path:
         check_size(cfg, where)                  # before a long reference is built
@@ -141,15 +215,19 @@ def check_alias(alias: str, ref, where: str) -> str:
 
 
 def split_pairs(items, where: str) -> dict:
-    """``["KEY=VALUE", ...]`` (``--set``, ``--param``) to a dict of strings; ConfigError on a malformed item."""
+    """``["KEY=VALUE", ...]`` (``--set``, ``--param``) to a dict of strings; ConfigError on a malformed item or
+    a name given twice."""
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise ConfigError(f"{where}: expected NAME=VALUE, got {item!r}")
+            raise ConfigError(f"{where}: expected NAME=VALUE, got {quote(item)}")
         k, v = item.split("=", 1)
         k = k.strip()
         if not k:
-            raise ConfigError(f"{where}: expected NAME=VALUE with a name, got {item!r}")
+            raise ConfigError(f"{where}: expected NAME=VALUE with a name, got {quote(item)}")
+        if k in out:
+            raise ConfigError(f"{where} {k}: given twice ({quote(out[k])} and {quote(v.strip())}); expected each "
+                              f"name once")
         out[k] = v.strip()
     return out
 

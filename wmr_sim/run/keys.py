@@ -296,8 +296,13 @@ def parameters() -> dict[str, Param]:
 #: one by one in :func:`parameters` carry theirs in their definition. Sizes are bounded by what this machine
 #: holds and runs in reasonable time, physical values by what is physically meaningful for this robot.
 DURATION_MAX_S = 3600.0
-#: Physics steps of one run at most (duration / timestep): about 3 minutes of CPU at ~3 us a step.
+#: Physics steps of one run at most (duration / timestep, the MJCF's own timestep when plant.timestep is not
+#: set), and what that costs: the robot's physics step with the callback motor, measured on the project's
+#: 2-core machine (AMD EPYC, shared; CPU time of 10 s runs at 1e-4 s and 1 s at 1e-5 s, PID, best of 3).
 PHYSICS_STEPS_MAX = 50_000_000
+PHYSICS_STEP_US = 21.0
+PHYSICS_STEPS_WHY = (f"about {PHYSICS_STEPS_MAX * PHYSICS_STEP_US * 1e-6 / 60:.0f} minutes of CPU at "
+                     f"~{PHYSICS_STEP_US:g} us a step, measured")
 _POS = True
 BOUNDS = {
     "model.mass_scale": (0.0, 100.0, _POS, 'a robot 100 x heavier'),
