@@ -242,7 +242,7 @@ def test_a_run_within_its_limit_is_unchanged(capsys):
 def test_time_limit_nests_and_restores_the_previous_alarm():
     import time
 
-    from wmr_sim.run.simulate import RunFailed, time_limit
+    from wmr_sim.run.boundary import RunFailed, time_limit
     old = signal.signal(signal.SIGALRM, signal.SIG_IGN)
     try:
         signal.setitimer(signal.ITIMER_REAL, 1000.0)
@@ -264,7 +264,7 @@ def test_time_limit_nests_and_restores_the_previous_alarm():
 def test_time_limit_off_the_main_thread_is_no_limit():
     import threading
 
-    from wmr_sim.run.simulate import time_limit
+    from wmr_sim.run.boundary import time_limit
     seen = []
 
     def body():
@@ -380,7 +380,7 @@ def test_sigterm_of_run_takes_its_child_with_it(tmp_path):
 def test_outside_controller_forwards_the_law_and_checks_its_output():
     import badlaws
 
-    from wmr_sim.run.simulate import OutsideController, RunFailed
+    from wmr_sim.run.boundary import OutsideController, RunFailed
     law = badlaws.Zero(gain=2)
     law.extra = "mine"
     c = OutsideController("badlaws:Zero", law)
@@ -396,7 +396,7 @@ def test_outside_controller_forwards_the_law_and_checks_its_output():
 
 def test_built_in_laws_are_not_wrapped_nor_isolated():
     from wmr_sim.run import RunDef, build_controllers
-    from wmr_sim.run.simulate import OutsideController
+    from wmr_sim.run.boundary import OutsideController
     rd = RunDef.from_keys({"controller": "gpc", "plant.kind": "linear"})
     assert not any(isinstance(c, OutsideController) for c in build_controllers(rd))
     rd = RunDef.from_keys({"controller": "badlaws:Zero", "plant.kind": "linear"})

@@ -35,7 +35,8 @@ import numpy as np
 
 from .errors import ConfigError
 from .run.keys import Param, check_value
-from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS, check_timeout
+from .run.boundary import check_timeout
+from .run.simulate import METRIC_NAMES, RUN_METRICS, SIDES, WHEEL_METRICS
 from .sweep.spec import (RUNS_MAX, Spec, _is_dist, _tname, check_tables, check_tuning_owners, expand, flatten,
                          parse_aliases, parse_doc_runs, read_toml)
 
@@ -292,7 +293,7 @@ def _run_rows(runs: list, executor: str, workers, limit):
     also puts an outside controller's run in a child process."""
     import inspect
 
-    from .run.simulate import run_guard
+    from .run.boundary import run_guard
     from .sweep.runner import run_rows
     kw = {"timeout": limit} if limit is not None and "timeout" in inspect.signature(run_rows).parameters else {}
     with run_guard(timeout=limit, isolate=True):

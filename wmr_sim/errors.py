@@ -2,7 +2,8 @@
 
 Every message names what was wrong, where, what was expected and what was
 received. The CLI turns any :class:`WmrSimError` (and any
-:class:`controllers.ControllerError`) into one line on stderr and exit code 2.
+:class:`controllers.ControllerError`) into one line on stderr and exit code 2,
+except :class:`RunFailed`: one line and exit code 1 (a run that failed, not a bad input).
 This module is the one home of the hierarchy:
 
 - :class:`WmrSimError`
@@ -12,7 +13,10 @@ This module is the one home of the hierarchy:
   - :class:`SimulationDiverged` (RuntimeError): MuJoCo reported an instability
   - :class:`StoreError` (OSError): a result file or folder that cannot be written or read
   - :class:`ExecutorError` (RuntimeError): an executor that cannot be started or reached
-  - :class:`ReplayError` (RuntimeError): the rerun viewer could not be started
+  - :class:`ReplayError` (RuntimeError): a recording refused before it is replayed or merged, or the
+    rerun viewer could not be started
+  - :class:`RunFailed` (RuntimeError): a run that started and failed: outside code that raised, returned
+    what the contract forbids or ended its process, or a run past its time limit
 """
 from __future__ import annotations
 
@@ -47,3 +51,9 @@ class ExecutorError(WmrSimError, RuntimeError):
 
 class ReplayError(WmrSimError, RuntimeError):
     """The rerun viewer could not be started."""
+
+
+class RunFailed(WmrSimError, RuntimeError):
+    """A run that started and failed for a reason of its own: outside code that raised, returned what the
+    contract forbids or ended its process, or a run past its time limit. The command line says it in one
+    line with exit code 1 (a failed run, not a bad input)."""

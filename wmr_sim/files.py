@@ -69,9 +69,9 @@ def check_name(name, what: str) -> str:
     most :data:`NAME_MAX` bytes without ``/`` or NUL, not ``.`` or ``..``; ConfigError naming ``what``."""
     if not isinstance(name, str) or not name or name in (".", ".."):
         raise ConfigError(f"{what}: expected a name (one file name: no '/', not '.' or '..'), got {quote(name)}")
-    if "/" in name or "\0" in name:
-        raise ConfigError(f"{what}: expected a name without '/' or NUL bytes (it becomes one file name), "
-                          f"got {quote(name)}")
+    if any(c in name for c in "/\\\0"):
+        raise ConfigError(f"{what}: expected a name without '/', '\\' or NUL bytes (it becomes one file name, "
+                          f"the same on every system), got {quote(name)}")
     n = len(os.fsencode(name))
     if n > NAME_MAX:
         raise ConfigError(f"{what}: expected a name of at most {NAME_MAX} bytes (it becomes one file name), "

@@ -42,6 +42,7 @@ from typing import Iterator
 import numpy as np
 
 from .errors import StoreError
+from .files import check_path  # noqa: F401  (the one check of a file name, re-exported for the sweep runner)
 
 __all__ = ["jsonable", "check_writable", "check_folder", "check_path", "FolderLock", "schema_digest", "check_trace",
            "atomic_path", "atomic_write_bytes", "atomic_write_text", "write_json", "write_csv",
@@ -126,41 +127,8 @@ def check_folder(folder: str | os.PathLike) -> Path:
     return d
 
 
-#: Bytes of one path component and of a whole path at most (Linux's NAME_MAX and PATH_MAX - 1).
-NAME_MAX = 255
-PATH_MAX = 4095
-
-
 def _short(text: str, n: int = 60) -> str:
     return text if len(text) <= n else text[: n - 3] + "..."
-
-
-def check_path(path: str | os.PathLike, what: str) -> Path:
-    """``path`` as a Path, or :class:`StoreError` when no file system could hold it: a NUL character, a
-    component over :data:`NAME_MAX` bytes, the whole over :data:`PATH_MAX` bytes (checked before any work)."""
-    text = os.fspath(path)
-    if isinstance(text, bytes):
-        text = os.fsdecode(text)
-    if "\0" in text:
-        shown = _short(text.replace("\0", "\\0"))
-        raise StoreError(f"{what} {shown}: expected a path without NUL characters, got one with a NUL")
-    if not text:
-        raise StoreError(f"{what}: expected a path, got an empty one")
-    try:
-        size = len(os.fsencode(text))
-    except UnicodeEncodeError:
-        raise StoreError(f"{what} {_short(text.encode('utf-8', 'replace').decode())}: expected a path this "
-                         f"system's encoding can write, got characters it cannot") from None
-    if size > PATH_MAX:
-        raise StoreError(f"{what} {_short(text)}: expected a path of at most {PATH_MAX} bytes (the system's "
-                         f"limit), got {size}")
-    p = Path(text)
-    for part in p.parts:
-        n = len(os.fsencode(part))
-        if n > NAME_MAX:
-            raise StoreError(f"{what} {_short(text)}: expected names of at most {NAME_MAX} bytes (the file "
-                             f"system's limit), got a name of {n} bytes ({_short(part, 24)!r})")
-    return p
 
 
 try:

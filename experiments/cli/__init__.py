@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.path.append(os.getcwd())
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv[:1] or os.environ.get("WMR_SIM_DEBUG", "") not in ("", "0")
-    from wmr_sim.run.simulate import RunFailed
+    from wmr_sim.errors import RunFailed
     try:
         a = build_parser().parse_args(argv)
         try:

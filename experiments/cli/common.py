@@ -80,5 +80,5 @@ def add_timeout_option(s, what: str = "a run") -> None:
 
 def timeout_of(a):
     """``--timeout`` checked: None or a number in (0, 86400] s (ConfigError naming it)."""
-    from wmr_sim.run.simulate import check_timeout
+    from wmr_sim.run.boundary import check_timeout
     return check_timeout(a.timeout, "--timeout")

@@ -45,7 +45,7 @@ def cmd_run(a) -> int:
     an outside controller in a child process, so that whatever it does ends its run only: exit 1)."""
     from wmr_sim.files import check_path
     from wmr_sim.run import build_plant, simulate, trace_metrics
-    from wmr_sim.run.simulate import run_guard
+    from wmr_sim.run.boundary import run_guard
 
     timeout = timeout_of(a)
     rd = rundef_from_args(a)

@@ -10,7 +10,7 @@ def cmd_table4(a) -> int:
     """Table 4's runs under :func:`wmr_sim.run.simulate.run_guard`, as ``run``'s: each run at most ``--timeout``
     seconds, an outside controller's runs in a child process; a failed run fails the table (exit 1)."""
     from experiments.table4 import format_table4, table4
-    from wmr_sim.run.simulate import run_guard
+    from wmr_sim.run.boundary import run_guard
     timeout = timeout_of(a)
     names = tuple(n.strip() for n in a.controllers.split(",") if n.strip())
     from wmr_sim.run import split_pairs

@@ -41,6 +41,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..files import TEXT_FILE_MAX_BYTES, read_bounded
+from ..files import check_name as _check_name
+from ..run.boundary import check_timeout
 from ..run.definition import RunDef, canonical_json, check_alias, check_run, run_id
 from ..run.keys import (ALIAS_PREFIX, CONTROLLER_NAMES, GRAVITY, MODEL_PARAMS, TYRE_NOMINAL_LOAD_N, Param,  # noqa: F401
                         check_value, controller_names, lookup, model_nominals, model_param, parameters, tuning_owner)
@@ -55,30 +58,12 @@ SECTIONS = {"sweep": "name, description, seed, traces, compress, batch_size, tim
             "random": "samples and parameter distributions"}
 SWEEP_KEYS = {"name": "str", "description": "str", "seed": "int", "traces": "bool", "compress": "bool",
               "batch_size": "int", "timeout": "real"}
-#: A run's wall-clock limit at most [s] (``--timeout``, ``[sweep] timeout``): a day; a run of the longest
-#: set point (3600 s) at the most physics steps (5e7) takes about 3 minutes.
-TIMEOUT_MAX_S = 86400.0
-#: Bytes of a sweep name at most: it names a folder (the default ``--out`` is ``out/sweeps/<name>``).
-NAME_MAX_BYTES = 255
-
-
-def check_timeout(v, where: str = "--timeout") -> float | None:
-    """A run's wall-clock limit in seconds (None: none), or ConfigError naming ``where``."""
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 < v <= TIMEOUT_MAX_S:
-        raise ConfigError(f"{where}: expected a number of seconds in (0, {TIMEOUT_MAX_S:g}] (a run's wall-clock "
-                          f"limit), got {v!r}")
-    return float(v)
 
 
 def check_name(name, where: str) -> str:
-    """A sweep name: one folder name (no '/' or '\\', not '.' or '..', no NUL, at most 255 bytes)."""
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or name in (".", "..") \
-            or len(name.encode("utf-8", "surrogatepass")) > NAME_MAX_BYTES:
-        raise ConfigError(f"{where}: expected a name that is one folder name (not empty, '.' or '..'; no '/', "
-                          f"'\\' or NUL; at most {NAME_MAX_BYTES} bytes), got {str(name)[:80]!r}")
-    return name
+    """A sweep name: one folder name (:func:`wmr_sim.files.check_name`: the default ``--out`` is
+    ``out/sweeps/<name>``)."""
+    return _check_name(name, f"{where} (it names a folder: one folder name)")
 
 
 DIST_KINDS = ("uniform", "normal", "loguniform", "randint", "choice")
@@ -254,14 +239,7 @@ def _is_dist(v) -> bool:
 def read_toml(path: str | Path, what: str = "sweep spec") -> tuple[dict, str]:
     """The parsed TOML document and its text; ConfigError naming the file (missing, unreadable, invalid)."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{what}: file not found: {p}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{what} {p}: is a folder, expected a TOML file") from None
-    except OSError as exc:
-        raise ConfigError(f"{what} {p}: cannot be read: {exc.strerror or exc}") from None
+    raw = read_bounded(p, what, TEXT_FILE_MAX_BYTES, "a TOML file")     # a regular file: not /dev/zero
     try:
         text = raw.decode("utf-8")
         doc = tomllib.loads(text)
