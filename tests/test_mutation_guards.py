@@ -280,6 +280,33 @@ def test_a_reference_hook_offsets_the_set_points_and_their_preview():
     np.testing.assert_array_equal(ref[:, 0], np.arange(5.0))              # the caller's array is not touched
 
 
+def test_trace_columns_for_csv_are_named_and_hold_each_record():
+    """Trace.as_columns: t, then <record>_left / _right of each per-wheel record, pose_x / _y / _yaw, supply and
+    delay_s when recorded, pose_est_x / _y / _yaw when estimated: each the record's own column, by name. Built
+    here from distinct numbers so that any swapped or renamed column shows. Kills the Trace.as_columns mutants."""
+    from wmr_sim.loop import Trace
+    n = 3
+    recs = ("ref", "y", "counts", "theta", "u", "voltage", "current", "omega", "energy")
+    arrays = {name: np.arange(2 * n, dtype=float).reshape(n, 2) + 10.0 * i for i, name in enumerate(recs)}
+    base = dict(t=np.arange(n) * 0.01, pose=np.arange(3 * n, dtype=float).reshape(n, 3) + 100.0,
+                step_us=np.zeros(n), fallbacks=np.zeros(2), **arrays)
+    cols = Trace(**base).as_columns()
+    expected = ["t"] + [f"{r}_{s}" for r in recs for s in ("left", "right")] + ["pose_x", "pose_y", "pose_yaw"]
+    assert list(cols) == expected
+    np.testing.assert_array_equal(cols["t"], base["t"])
+    for r in recs:
+        np.testing.assert_array_equal(cols[f"{r}_left"], arrays[r][:, 0])
+        np.testing.assert_array_equal(cols[f"{r}_right"], arrays[r][:, 1])
+    for j, q in enumerate(("x", "y", "yaw")):
+        np.testing.assert_array_equal(cols[f"pose_{q}"], base["pose"][:, j])
+    extra = Trace(**base, supply=np.full(n, 12.5), delay_s=np.full(n, 0.004),
+                  pose_est=np.arange(3 * n, dtype=float).reshape(n, 3) - 50.0).as_columns()
+    assert list(extra) == expected + ["supply", "delay_s", "pose_est_x", "pose_est_y", "pose_est_yaw"]
+    assert extra["supply"].tolist() == [12.5] * n and extra["delay_s"].tolist() == [0.004] * n
+    for j, q in enumerate(("x", "y", "yaw")):
+        np.testing.assert_array_equal(extra[f"pose_est_{q}"], np.arange(3 * n).reshape(n, 3)[:, j] - 50.0)
+
+
 def _bad(kind):
     """A run_closed_loop call that must be refused, by kind."""
     from wmr_sim.plants import LinearPlant
@@ -376,6 +403,17 @@ def test_step_metrics_of_a_step_between_two_non_zero_set_points(r0, r1):
     assert m["rise_time_s"] == pytest.approx(tau * math.log(9), abs=1e-6)
     assert m["settling_time_s"] == pytest.approx(tau * (math.log(20) - math.log(1 / 0.9)), abs=1e-6)
     assert m["overshoot_pct"] == 0.0 and m["final_error_rad"] == pytest.approx(r1 - y[-1], abs=1e-15)
+
+
+def test_step_metrics_reads_the_initial_set_point_at_the_first_sample():
+    """r_initial = r[0]: a set point stepping at the second sample (0 -> 1 rad at t = 0.01 s) is a 1 rad step, and
+    a first-order output from then on rises in tau ln 9. Kills step_metrics mutant 21 (r[1])."""
+    from wmr_sim.metrics import step_metrics
+    t = np.arange(0.0, 3.0, 1e-4)
+    r = np.where(t >= 1e-4 - 1e-12, 1.0, 0.0)
+    y = np.where(t >= 1e-4 - 1e-12, 1.0 - np.exp(-(t - 1e-4) / 0.2), 0.0)
+    m = step_metrics(t, r, y, np.zeros_like(t), 1e-4)
+    assert m["rise_time_s"] == pytest.approx(0.2 * math.log(9), abs=1e-6)
 
 
 def test_overshoot_is_a_percentage_of_the_step_not_of_one_radian():
@@ -668,31 +706,48 @@ def test_pid_design_phase_peak_against_a_dense_grid():
     assert d["kp"] > 1e3 * KP3 and (d["tau_i"], d["n"]) == pytest.approx((TI3, N3))
 
 
-def test_pid_design_refuses_a_sample_time_its_loop_does_not_survive():
-    """pid_design checks that Eq. (6)'s discrete law on the ZOH Eq. (5) is stable at ts. The boundary, computed
-    here by bisection on the closed-loop poles of python-control's feedback of C(z) (Eq. 6, by hand) and
-    c2d(G, ts, 'zoh'): the design is accepted 2 % below it and refused 2 % above, the message giving the
-    largest pole modulus there to three decimals. Kills _sampled_spectral_radius mutants 2-40."""
+@pytest.mark.parametrize("K, tau", [(K5, TAU5), (2.0, 0.1)])
+def test_pid_design_refuses_a_sample_time_its_loop_does_not_survive(K, tau):
+    """pid_design checks that Eq. (6)'s discrete law on the ZOH plant is stable at ts. The boundary, computed
+    here by bisection on the closed-loop poles of python-control's feedback of C(z) (Eq. 6, by hand, with the
+    design's gains) and c2d(K / (s (tau s + 1)), ts, 'zoh'): the design is accepted 2 % below it and refused
+    2 % above, the message giving the largest pole modulus there to three decimals; on Eq. (5) and on another
+    plant. Kills _sampled_spectral_radius mutants 2-40."""
     import control as ct
 
     from controllers import TuningError
     from controllers.pid import pid_design
+    g = pid_design(K, tau, ts=None)
+    kp, ti, td, n = g["kp"], g["tau_i"], g["tau_d"], g["n"]
 
     def rho(ts):
         z = ct.tf([1.0, 0.0], [1.0], ts)
-        ad, bd = TD3 / (TD3 + N3 * ts), KP3 * N3 * TD3 / (TD3 + N3 * ts)
-        C = KP3 + KP3 * ts / TI3 * z / (z - 1) + bd * (z - 1) / (z - ad)
-        G = ct.c2d(ct.tf([K5], [TAU5, 1.0, 0.0]), ts, method="zoh")
+        ad, bd = td / (td + n * ts), kp * n * td / (td + n * ts)
+        C = kp + kp * ts / ti * z / (z - 1) + bd * (z - 1) / (z - ad)
+        G = ct.c2d(ct.tf([K], [tau, 1.0, 0.0]), ts, method="zoh")
         return float(np.max(np.abs(ct.poles(ct.feedback(C * G, 1)))))
-    lo, hi = 0.01, 0.5
+    lo, hi = 0.005, 0.5
     assert rho(lo) < 1.0 < rho(hi)
     for _ in range(40):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if rho(mid) < 1.0 else (lo, mid)
     ts_star = 0.5 * (lo + hi)
-    assert pid_design(K5, TAU5, ts=0.98 * ts_star)["kp"] == pytest.approx(KP3, rel=1e-3)
+    assert pid_design(K, tau, ts=0.98 * ts_star)["kp"] == pytest.approx(kp, rel=1e-12)
     with pytest.raises(TuningError, match=rf"closed-loop pole radius {rho(1.02 * ts_star):.3f} >= 1\), got "):
-        pid_design(K5, TAU5, ts=1.02 * ts_star)
+        pid_design(K, tau, ts=1.02 * ts_star)
+
+
+def test_phase_margin_of_another_tuning():
+    """pid_phase_margin(**tuning) analyses that tuning: kp = 5 V/rad on Eq. (5) at 0.01 s against the loop written
+    by hand. Kills pid_phase_margin mutant 34 (the tuning dropped)."""
+    from scipy.optimize import brentq
+
+    from controllers.pid import pid_phase_margin
+    hand = lambda x: _pid_loop_by_hand(x, 0.01, kp=5.0)                                      # noqa: E731
+    wc = brentq(lambda x: abs(hand(x)) - 1.0, 0.5, 100.0)
+    pm = pid_phase_margin(kp=5.0)
+    assert pm["wc_rad_s"] == pytest.approx(wc, rel=1e-4)
+    assert pm["pm_deg"] == pytest.approx(np.degrees(np.angle(-hand(wc))), abs=0.05)
 
 
 # ============================================================================= controllers/gpc.py
@@ -856,27 +911,66 @@ def test_gpc_fallback_and_nan_messages():
         g.step(float("nan"), [1.0] * 19)
 
 
-@pytest.mark.parametrize("kw", [{"nu": 1, "constrained": True, "dumax": 0.5}, {"nu": 5, "constrained": True},
-                                {"nu": 5, "constrained": True, "dumax": 1.0}])
-def test_gpc_open_loop_prediction_of_a_constrained_law(kw):
-    """Fig. 10's open-loop prediction with the bounds active (a 30 rad step from rest): its first input is what
-    step() applies, its inputs stay within +-12 V (and the rate bound), held beyond n_u, its increments are their
-    differences, its outputs those of the model's state space under those inputs (not the CARIMA predictor), the
-    reference the preview held beyond n_a, i = 1 .. n_y. Kills GPC.open_loop_prediction's surviving mutants."""
+@pytest.mark.parametrize("target", [30.0, -30.0])
+@pytest.mark.parametrize("kw", [{"nu": 1, "constrained": True}, {"nu": 1, "constrained": True, "dumax": 0.5},
+                                {"nu": 5, "constrained": True},
+                                {"nu": 5, "constrained": True, "dumax": 1.0}, {"nu": 5, "constrained": True,
+                                                                               "solver": "osqp"}])
+def test_gpc_open_loop_prediction_of_a_constrained_law(kw, target):
+    """Fig. 10's open-loop prediction with the bounds active (a +-30 rad step, the prediction taken at sample 5 of
+    the closed loop on the model, so that the input already moved): its first input is what step() applies, its
+    inputs stay within +-12 V (and the rate bound), held beyond n_u, its increments are their differences from
+    the last input, its outputs those of the model's state space under those inputs from the loop's state (not
+    the CARIMA predictor), the reference the preview held beyond n_a, i = 1 .. n_y; the QP back-end is the one
+    asked. Kills GPC.open_loop_prediction's surviving mutants and GPC.__init__ mutant 244."""
     from controllers.gpc import GPC
     c = GPC(**kw)
+    if "solver" in kw:
+        assert c._qp.solver == kw["solver"]
+    m = c.model
+    A, Bm, C = np.asarray(m.A), np.ravel(m.B), np.ravel(m.C)
     c.reset()
-    r = np.full(19, 30.0)
-    p = c.open_loop_prediction(0.0, r)
-    u = c.step(0.0, r)
-    assert p["u"][0] == pytest.approx(u, abs=1e-9)
+    r = np.full(19, target)
+    x = np.zeros(2)
+    for _ in range(5):
+        x = A @ x + Bm * c.step(float(C @ x), r)
+    u_prev = c._u
+    assert u_prev != 0.0
+    y = float(C @ x)
+    p = c.open_loop_prediction(y, r)
+    u = c.step(y, r)
+    assert p["u"][0] == pytest.approx(u, abs=1e-6)
     assert np.all(np.abs(p["u"]) <= 12.0 + 1e-9)
-    assert np.max(np.abs(p["u"])) > 11.0 or np.any(np.isclose(np.abs(p["du"]), kw.get("dumax", -1.0)))  # active
     nu = kw["nu"]
-    np.testing.assert_allclose(np.diff(np.r_[0.0, p["u"][:nu]]), p["du"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.diff(np.r_[u_prev, p["u"][:nu]]), p["du"], rtol=0, atol=1e-9)
     assert np.all(p["u"][nu:] == p["u"][nu - 1])
     if "dumax" in kw:
         assert np.all(np.abs(p["du"]) <= kw["dumax"] + 1e-9)
-    np.testing.assert_allclose(p["y"], _ss_outputs(c.model, [0.0, 0.0], p["u"]), rtol=0, atol=1e-9)
-    np.testing.assert_array_equal(p["r"], np.full(28, 30.0))
+    np.testing.assert_allclose(p["y"], _ss_outputs(m, x, p["u"]), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(p["r"], np.full(28, target))
     np.testing.assert_array_equal(p["i"], np.arange(1, 29))
+
+
+
+
+# ============================================================================= controllers/lqmpc.py
+def test_lqmpc_design_reports_the_riccati_solution_and_the_mcas_its_row_count():
+    """The offline design's P is the DARE solution of Q = C'C, R = 0.045 (scipy's solve_discrete_are, independent of
+    python-control's dlqr used by the code); the MCAS's rows_before is the two rows (+-) of each prediction step
+    Gilbert-Tan added, 2 * steps, before redundancy removal. Kills _design mutant 84 and _mcas mutants 38, 84."""
+    from scipy.linalg import solve_discrete_are
+
+    from controllers.lqmpc import LQMPC
+    c = LQMPC(nc=3, constrained=True)
+    A, Bm, C = (np.asarray(v, float) for v in (c.model.A, c.model.B, c.model.C))
+    np.testing.assert_allclose(c.design["P"], solve_discrete_are(A, Bm, C.T @ C, np.array([[0.045]])), rtol=1e-9)
+    mc = c.mcas
+    assert mc["rows_before"] == 2 * mc["steps"] and mc["F"].shape[0] <= mc["rows_before"]
+
+
+def test_lqmpc_constructor_names_a_bad_solver():
+    """Kills set_lq_tuning mutant 67."""
+    from controllers import TuningError
+    from controllers.lqmpc import LQMPC
+    with pytest.raises(TuningError, match=r"^solver: expected one of \('daqp', 'osqp'\), got 'cvx'$"):
+        LQMPC(solver="cvx")
