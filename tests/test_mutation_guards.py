@@ -307,6 +307,47 @@ def test_trace_columns_for_csv_are_named_and_hold_each_record():
         np.testing.assert_array_equal(extra[f"pose_est_{q}"], np.arange(3 * n).reshape(n, 3)[:, j] - 50.0)
 
 
+def test_a_measured_delay_is_the_scaled_step_time_and_an_overrun_at_the_period(monkeypatch):
+    """delay = "measured": each sample's delay is the two steps' time (stubbed clock, no timing) times cpu_scale
+    (default 1), a delay reaching the period is an overrun and waits for the next sample, and meta says so.
+    Clock by hand: 250 ns, then 20 ms, then 500 ns. With cpu_scale 0.5: 1.25e-7 s, 0.01 s (= Ts: an overrun),
+    2.5e-7 s; by default 2.5e-7 s first. Kills run_closed_loop mutants 4, 150, 352 and 433-438."""
+    from types import SimpleNamespace
+
+    from wmr_sim import loop
+    from wmr_sim.plants import LinearPlant
+
+    def stub(ticks):
+        it = iter(ticks)
+        monkeypatch.setattr(loop, "time", SimpleNamespace(perf_counter_ns=lambda: next(it)))
+    stub([1000, 1250, 5000, 20_005_000, 30_000_000, 30_000_500])
+    tr = run_closed_loop(LinearPlant(), [ConstantVoltage(1.0), ConstantVoltage(1.0)], np.zeros(3),
+                         delay="measured", cpu_scale=0.5)
+    np.testing.assert_allclose(tr.delay_s, [1.25e-7, 0.01, 2.5e-7], rtol=1e-12)
+    assert tr.meta == {"plant": "linear", "control_period": 0.01, "friction_ff": 0.0, "timestep": 0.01,
+                       "delay": "measured", "cpu_scale": 0.5, "deadline_overruns": 1}
+    stub([1000, 1250, 5000, 5100])
+    tr = run_closed_loop(LinearPlant(), [ConstantVoltage(1.0), ConstantVoltage(1.0)], np.zeros(2), delay="measured")
+    np.testing.assert_allclose(tr.delay_s, [2.5e-7, 1e-7], rtol=1e-12)
+    assert tr.meta["cpu_scale"] == 1.0 and tr.meta["deadline_overruns"] == 0
+    monkeypatch.undo()                                               # the real clock again
+    fixed = run_closed_loop(LinearPlant(), [ConstantVoltage(1.0), ConstantVoltage(1.0)], np.zeros(2), delay=0.004)
+    assert (fixed.meta["delay"], fixed.meta["cpu_scale"], fixed.meta["deadline_overruns"]) == (0.004, None, 0)
+    assert fixed.delay_s.tolist() == [0.004, 0.004]
+
+
+def test_the_battery_sags_with_both_motor_currents():
+    """wmr_sim.power: the bus voltage at a sample is V_open - R_int (|i_l| + |i_r|) with the two currents of that
+    sample (by hand from the trace's own currents: 12.7 V, 0.1 ohm), the wheels driven at different voltages so
+    that the currents differ. Kills run_closed_loop mutant 333 (the right current counted twice)."""
+    from wmr_sim.power import PowerStage
+    stage = PowerStage(v_open=12.7, r_internal=0.1)
+    tr = run_closed_loop(MujocoPlant(), [ConstantVoltage(6.0), ConstantVoltage(-2.0)], np.zeros(30), power=stage)
+    assert np.max(np.abs(np.abs(tr.current[1:, 0]) - np.abs(tr.current[1:, 1]))) > 0.1
+    np.testing.assert_allclose(tr.supply, 12.7 - 0.1 * (np.abs(tr.current[:, 0]) + np.abs(tr.current[:, 1])),
+                               rtol=1e-12)
+
+
 def _bad(kind):
     """A run_closed_loop call that must be refused, by kind."""
     from wmr_sim.plants import LinearPlant
@@ -316,7 +357,7 @@ def _bad(kind):
     return {
         "reference shape": lambda: run_closed_loop(lin, two, np.zeros((4, 3))),
         "reference empty": lambda: run_closed_loop(lin, two, np.zeros((0, 2))),
-        "reference inf": lambda: run_closed_loop(lin, two, np.r_[0.0, 0.0, 0.0, np.inf, 0.0]),
+        "reference inf": lambda: run_closed_loop(lin, two, np.column_stack([np.zeros(5), [0.0, 0.0, 0.0, np.inf, 0.0]])),
         "controllers": lambda: run_closed_loop(lin, [ConstantVoltage(0.0)] * 3, z),
         "ts": lambda: run_closed_loop(lin, [ConstantVoltage(0.0, ts=0.02), ConstantVoltage(0.0)], z),
         "friction_ff": lambda: run_closed_loop(lin, two, z, friction_ff=-0.5),
@@ -353,7 +394,7 @@ class _NanAt(ConstantVoltage):
     ("nan output", r"^controller output at t = 0\.050 s: expected finite voltages, got left=0\.0, right=nan; "),
 ])
 def test_refused_runs_say_what_was_expected_and_what_came(kind, pattern):
-    """Kills run_closed_loop mutants 30, 36, 38, 41, 56, 58, 64, 65, 69, 70, 77, 81, 131, 141-144, 151, 157,
+    """(The non-finite set point is in one wheel's column only.) Kills run_closed_loop mutants 30, 36, 38, 41, 56, 58, 64, 65, 69, 70, 77, 81, 131, 141-144, 151, 157,
     161, 162 and 276 (checks loosened, messages emptied or wrong)."""
     from wmr_sim.errors import ConfigError, InputError
     with pytest.raises(InputError if kind == "nan output" else ConfigError, match=pattern):
