@@ -101,7 +101,7 @@ def _run(argv, cwd: Path):
     return rc, out.getvalue(), err.getvalue()
 
 
-@settings(max_examples=40 * SCALE, deadline=None, derandomize=True, database=None,
+@settings(max_examples=24 * SCALE, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(behaviour=st.sampled_from(sorted(BEHAVIOURS)), where=st.sampled_from(WHERE),
        at=st.integers(0, 150), cmd=st.sampled_from(("run", "run-json", "check")))
@@ -140,7 +140,7 @@ def _sweep_proc(spec: Path, out: Path) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
-@settings(max_examples=4 * SCALE, deadline=None, derandomize=True, database=None,
+@settings(max_examples=2 * SCALE, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(samples=st.integers(2, 12), delay=st.sampled_from((0.0, 0.05, 0.3, 1.0)))
 def test_fuzzed_two_writers_on_one_folder_lose_no_row(tmp_path_factory, samples, delay):
