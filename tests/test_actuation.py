@@ -38,7 +38,7 @@ def test_callback_torque_matches_closed_form(u, w):
 def test_friction_is_the_066V_compensation():
     plant = MujocoPlant(settle=0.0)
     for dof in plant.index.wheel_dof:
-        assert plant.model.dof_frictionloss[dof] == pytest.approx(KM * 0.66 / R)   # DESIGN.md section 3
+        assert plant.model.dof_frictionloss[dof] == pytest.approx(KM * 0.66 / R)   # Km U / R at 0.66 V
 
 
 def test_callback_is_installed_only_inside_the_block_and_restored():

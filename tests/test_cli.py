@@ -63,7 +63,7 @@ def test_run_ramp_on_mujoco(capsys):
     assert abs(res["metrics"]["final_error_rad_left"]) < 0.2      # tracking a 2 rad/s ramp
 
 
-#: Each line must name the parameter, say what was expected and what was received (DESIGN.md section 5), after
+#: Each line must name the parameter, say what was expected and what was received, after
 #: the program's "wmr-sim: error:" prefix (and, for a value read as text, the run key's "run: gpc." prefix).
 @pytest.mark.parametrize("argv,pattern", [
     (["--param", "ny=0"], r"ny: expected an integer in \[1, 500\] .*, got 0$"),

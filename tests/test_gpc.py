@@ -218,7 +218,7 @@ def test_fallback_counted_and_safe(monkeypatch):
 
 
 @pytest.mark.parametrize("bad,match", [
-    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    # The message names the parameter, what was expected and what was received.
     ({"ny": 0}, r"^ny: expected an integer in \[1, 500\] .*, got 0$"),
     ({"ny": 3, "nu": 4}, r"^nu: expected an integer in \[1, 3\] \(1 <= nu <= ny\), got 4$"),
     ({"na": -1}, r"^na: expected an integer in \[0, 500\] .*, got -1$"),

@@ -283,7 +283,7 @@ def test_mcas_cached():
 
 
 @pytest.mark.parametrize("bad,match", [
-    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    # The message names the parameter, what was expected and what was received.
     ({"r": 0}, r"^r: expected a real number > 0(\.0)?, got 0$"),
     ({"r": -1}, r"^r: expected a real number > 0(\.0)?, got -1$"),
     ({"r": float("nan")}, r"^r: expected a finite real number > 0(\.0)?, got nan$"),

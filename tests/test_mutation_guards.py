@@ -21,7 +21,7 @@ from wmr_sim.plants import MujocoPlant
 
 # Paper, Fig. 4 and Eq. (3): R [ohm], Km = Kb [N m/A = V s/rad], B [N m s/rad], L [H]; friction 0.66 V (sec. 3.2).
 R, KM, KB, B, L = 4.5, 0.5335, 0.5335, 0.005, 0.004115
-COULOMB = KM * 0.66 / R                     # 0.0782 N m: the friction torque equivalent to 0.66 V (DESIGN.md 3)
+COULOMB = KM * 0.66 / R                     # 0.0782 N m: the friction torque equivalent to 0.66 V (Km U / R)
 
 
 # ============================================================================= wmr_sim/actuation.py
@@ -380,7 +380,7 @@ class _NanAt(ConstantVoltage):
 
 
 @pytest.mark.parametrize("kind, pattern", [
-    # The message names the argument, what was expected and what was received (DESIGN.md section 5).
+    # The message names the argument, what was expected and what was received.
     ("reference shape", r"^reference: expected shape \(N, 2\) or \(N,\) with N >= 1, got \(4, 3\)$"),
     ("reference empty", r"^reference: expected shape .* N >= 1, got \(0, 2\)$"),
     ("reference inf", r"^reference: expected finite set points, got inf at sample 3$"),

@@ -95,7 +95,7 @@ def test_table4_pid_linear_model():
 
 
 @pytest.mark.parametrize("bad,match", [
-    # The message names the parameter, what was expected and what was received (DESIGN.md section 5).
+    # The message names the parameter, what was expected and what was received.
     ({"kp": 0}, r"^kp: expected a real number > 0(\.0)? V/rad, got 0$"),
     ({"tau_i": -1}, r"^tau_i: expected a real number > 0(\.0)? s, got -1$"),
     ({"tau_d": float("nan")}, r"^tau_d: expected a finite real number > 0(\.0)? s, got nan$"),

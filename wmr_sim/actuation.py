@@ -8,7 +8,7 @@ The motor of Eqs. (1)-(3), seen from the wheel:
 With L neglected the wheel torque is the closed form
 ``tau = Km (U - Kb w) / R - B w``. Gearbox and wheel friction is a Coulomb
 torque of Km * 0.66 V / R applied as the wheel joint's ``frictionloss``
-(DESIGN.md section 3); with ``FrictionParams.stiction`` the frictionloss
+(the torque of Eqs. (1)-(2) at 0.66 V and rest); with ``FrictionParams.stiction`` the frictionloss
 bound follows a Stribeck curve of the wheel speed, raised above Coulomb at
 low speed.
 

@@ -136,7 +136,7 @@ def reflected_inertia(plant: MujocoPlant) -> dict:
 
     :math:`J_{eq} = J_a + J_w + (M / 2) r^2`: the wheel joint's armature (the rotor reflected through the
     gearbox), the wheel body's inertia about its hinge axis (parallel-axis term included), and half the
-    robot's mass M (the frame's subtree) reflected through the wheel radius r (DESIGN.md section 3).
+    robot's mass M (the frame's subtree) reflected through the wheel radius r (robot_mjcf/README.md, "Armature").
     Returns ``{"left": J, "right": J}``, read by the names ``left_wheel`` / ``right_wheel`` (joint and body).
     """
     m = plant.model
@@ -179,7 +179,7 @@ def predicted_model(plant) -> dict:
 
     References
     ----------
-    Huynh, Verlinden, Vande Wouwer (2017), Eqs. (1)-(4); DESIGN.md section 3.
+    Huynh, Verlinden, Vande Wouwer (2017), Eqs. (1)-(4); robot_mjcf/README.md, "Armature".
     """
     if isinstance(plant, LinearPlant):
         return {"K": float(plant.K), "tau": float(plant.tau)}

@@ -68,8 +68,8 @@ def load_spec(path: str | Path | None = None) -> mujoco.MjSpec:
 def compile_spec(spec: mujoco.MjSpec, source: str = "model") -> mujoco.MjModel:
     """Compile ``spec``; MuJoCo's error becomes a :class:`ModelError` naming ``source``.
 
-    Compiling fails if a control callback is installed (API-NOTES: MuJoCo #1014,
-    #1376), so any installed one is removed for the compile and put back after.
+    Compiling fails while a control callback is installed (MuJoCo issues #1014 and #1376 on
+    GitHub), so any installed one is removed for the compile and put back after.
     """
     previous = mujoco.get_mjcb_control()
     mujoco.set_mjcb_control(None)

@@ -59,7 +59,7 @@ class FrictionParams:
 
     The paper balances it with a constant 0.66 V feedforward signed by the
     direction of rotation (section 3.2). The equivalent Coulomb torque is
-    Km * 0.66 / R = 0.0782 N m (derived, DESIGN.md section 3). It is applied
+    Km * 0.66 / R = 0.0782 N m (derived: the torque of Eqs. (1)-(2) at 0.66 V and rest). It is applied
     as the wheel joint's ``frictionloss`` (robust at rest, no chattering).
 
     Attributes
@@ -133,7 +133,7 @@ class OdometerParams:
 
     def wheel_rad_per_count(self, wheel_radius: float) -> float:
         """Drive-wheel angle estimate per count [rad]: 2 pi / counts_per_rev for ``"motor"``; for the
-        odometer wheels, their angle per count times r_odo / r_wheel (DESIGN.md section 3), i.e.
+        odometer wheels, their angle per count times r_odo / r_wheel (equal ground travel), i.e.
         pulse_length / ``wheel_radius`` [m]."""
         if self.sensor == "motor":
             return self.rad_per_count

@@ -301,7 +301,8 @@ class MujocoPlant(Plant):
         self.timestep = float(m.opt.timestep)
         self.u_max = motor.u_max
         self.default_friction_ff = params.friction.compensation_v
-        # Divergence must be seen, not silently reset (API-NOTES: auto-reset after BADQACC).
+        # Divergence must be seen, not silently reset: MuJoCo resets the state itself after a BADQACC warning
+        # unless auto-reset is disabled.
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(m)
         ix = self.index
@@ -332,7 +333,7 @@ class MujocoPlant(Plant):
                              f"(encoders on the wheel shafts) for a model without them")
         # Angle per count of the encoder's own wheel (odometer wheel, or drive wheel for "motor").
         self._rad_per_count = odo.rad_per_count
-        # Wheel-angle estimate = odometer angle * r_odo / r_wheel (DESIGN.md section 3), radii from the model;
+        # Wheel-angle estimate = odometer angle * r_odo / r_wheel (the odometer's ground travel over the wheel's radius), radii from the model;
         # the drive wheel's own angle per count for "motor".
         self.count_rad = odo.wheel_rad_per_count(ix.wheel_radius)
         self.odometry_track = float(ix.track_width if motor_enc else ix.odometer_track)

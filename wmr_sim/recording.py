@@ -30,7 +30,7 @@ truncated or damaged one; a merge never writes over one of its inputs.
 References
 ----------
 rerun-sdk 0.46.1 (``RecordingStream.send_columns``, ``Transform3D.columns``,
-``Scalars.columns``); notes in ``API-NOTES.md`` section 2.
+``Scalars.columns``); docs/replay.md (how the recordings are laid out and read back).
 """
 from __future__ import annotations
 
