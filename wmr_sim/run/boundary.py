@@ -27,17 +27,17 @@ import numpy as np
 from ..errors import ConfigError, RunFailed
 from ..files import quote
 
-__all__ = ["OutsideController", "guard", "run_guard", "current_guard", "time_limit", "check_timeout",
+__all__ = ["TimeUp", "OutsideController", "guard", "run_guard", "current_guard", "time_limit", "check_timeout",
            "TIMEOUT_MAX_S", "can_fork", "in_child", "stdout_to_stderr", "RunFailed"]
 
 
-class _TimeUp(BaseException):
-    """Raised by :func:`time_limit`'s alarm: a BaseException so that no ``except Exception`` holds it up, and
-    let through by :class:`OutsideController`."""
+class TimeUp(BaseException):
+    """Raised in a run past its wall-clock limit (:func:`time_limit`, and the sweep workers' own deadline): a
+    BaseException so that no ``except Exception`` holds it up, and let through by :class:`OutsideController`."""
 
 
 #: What the boundary lets through unchanged: a Ctrl-C and the time limit's alarm.
-_PASS = (KeyboardInterrupt, _TimeUp)
+_PASS = (KeyboardInterrupt, TimeUp)
 _NUMBER = (int, float, np.integer, np.floating)
 
 
@@ -206,14 +206,14 @@ def time_limit(seconds: float | None, what: str):
     def on_alarm(signum, frame):
         if armed[0]:
             armed[0] = False
-            raise _TimeUp(token)
+            raise TimeUp(token)
 
     t0 = time.monotonic()
     previous = signal.signal(signal.SIGALRM, on_alarm)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
-    except _TimeUp as exc:
+    except TimeUp as exc:
         if exc.args and exc.args[0] is token:
             raise RunFailed(f"{what}: timed out after {seconds:g} s (--timeout)") from None
         raise

@@ -42,6 +42,7 @@ import numpy as np
 
 from ..errors import ExecutorError
 from ..run import RunDef, canonical_json
+from ..run.boundary import TimeUp
 from ..store import jsonable
 from ..run.simulate import (METRIC_NAMES, RUN_METRICS, WHEEL_METRICS, build_controllers, build_plant, nominal, robot_keys,  # noqa: F401
                             controller_params, is_noisy, make_edit, simulate, trace_metrics, tuning)
@@ -125,9 +126,9 @@ def _ctrl_c_possible() -> bool:
     return not _IN_CHILD and threading.current_thread() is threading.main_thread()
 
 
-class _RunTimeout(BaseException):
-    """Raised in a run that passed its wall-clock limit (a BaseException: outside code's ``except Exception``
-    does not swallow it)."""
+#: Raised in a run that passed its wall-clock limit: the boundary's own (a BaseException that outside code's
+#: ``except Exception`` does not swallow, and that the outside-controller guard lets through).
+_RunTimeout = TimeUp
 
 
 class _Deadline:
